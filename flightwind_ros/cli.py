@@ -1,0 +1,154 @@
+"""The ``flightwind`` command.
+
+Subcommands are contributed by the domain packages: each module listed in
+:data:`COMMAND_MODULES` exposes ``register(sub, groups)`` where ``sub`` is the
+top-level subparsers object and ``groups`` maps a group name (``sim``,
+``tune``) to that group's subparsers. A handler is set with
+``parser.set_defaults(func=...)`` and returns an exit code (or None for 0).
+
+Every command that prints figures takes ``--json``; :func:`emit` prints one
+JSON object on stdout in that case and human text otherwise. Logs go to stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from typing import Any, Callable
+
+import numpy as np
+
+from flightwind_ros import __version__
+from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.params import ConfigError
+
+COMMAND_MODULES = [
+    "flightwind_ros.quad.commands",
+    "flightwind_ros.turbine.commands",
+    "flightwind_ros.graph.commands",
+    "flightwind_ros.analysis.commands",
+    "flightwind_ros.mavlink.commands",
+]
+
+GROUPS = {
+    "sim": "run a closed-loop simulation without ROS, as fast as possible",
+    "tune": "print loop bandwidths, margins and poles of a configuration",
+}
+
+log = logging.getLogger("flightwind")
+
+
+def add_json_flag(parser: argparse.ArgumentParser) -> None:
+    """Give a figure-printing command its ``--json`` flag."""
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object on stdout instead of text (logs stay on stderr)")
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def to_json(obj: Any, **kw) -> str:
+    """JSON text of ``obj`` with numpy values and non-finite floats (-> null) handled."""
+    return json.dumps(_jsonable(obj), **kw)
+
+
+def emit(args: argparse.Namespace, result: dict, text: str | Callable[[dict], str]) -> None:
+    """Print ``result`` as JSON when ``args.json`` is set, else ``text`` (a string or a formatter)."""
+    if getattr(args, "json", False):
+        sys.stdout.write(to_json(result) + "\n")
+    else:
+        sys.stdout.write((text(result) if callable(text) else text).rstrip("\n") + "\n")
+    sys.stdout.flush()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser with every available subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="flightwind",
+        description=(
+            "Quadrotor flight-control and wind-turbine simulation: batch runs without ROS "
+            "(sim), the ROS 2 node graph recorded to a rosbag2 bag (run), and bag analysis "
+            "(analyze, compare, export, replay)."),
+        epilog="Each subcommand has its own --help. Figures go to stdout (--json for one JSON object), logs to stderr.",
+    )
+    parser.add_argument("--version", action="version", version=f"flightwind_ros {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    groups = {}
+    for name, help_text in GROUPS.items():
+        gp = sub.add_parser(name, help=help_text, description=help_text)
+        groups[name] = gp.add_subparsers(dest="target", metavar="SYSTEM")
+        gp.set_defaults(func=lambda a, _gp=gp: (_gp.print_help(), 2)[1])
+    demo = sub.add_parser("demo", help="the main job: default scenario, recorded to a bag, with its report",
+                          description="Run the default scenario (recorded to a bag) and write its report.")
+    demo.add_argument("--out", default="runs/demo", help="output folder (default: %(default)s)")
+    demo.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    add_json_flag(demo)
+    demo.set_defaults(func=_demo)
+    for modname in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as exc:
+            if exc.name == modname:
+                continue  # that domain has no commands yet
+            raise
+        mod.register(sub, groups)
+    return parser
+
+
+def _demo(args: argparse.Namespace) -> int:
+    demo = None
+    for modname in ("flightwind_ros.graph.commands", "flightwind_ros.quad.commands"):
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as exc:
+            if exc.name == modname:
+                continue
+            raise
+        demo = getattr(mod, "demo", None)
+        if demo is not None:
+            break
+    if demo is None:
+        log.error("nothing to run yet")
+        return 1
+    return demo(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``flightwind`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="[%(name)s] %(levelname)s: %(message)s", stream=sys.stderr)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except ConfigError as exc:
+        print(f"flightwind: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"flightwind: simulation stopped: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("flightwind: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

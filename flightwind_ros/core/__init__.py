@@ -1,0 +1,1 @@
+"""Pure numpy helpers shared by every model (no rclpy here)."""

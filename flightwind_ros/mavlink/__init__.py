@@ -1,0 +1,1 @@
+"""flightwind_ros.mavlink."""
