@@ -25,11 +25,14 @@ from flightwind_ros.core.errors import SimulationError
 from flightwind_ros.core.params import ConfigError
 
 COMMAND_MODULES = [
-    "flightwind_ros.quad.commands",
-    "flightwind_ros.turbine.commands",
-    "flightwind_ros.graph.commands",
-    "flightwind_ros.analysis.commands",
-    "flightwind_ros.mavlink.commands",
+    "flightwind_ros.quad.plant_cli",        # flightwind quad trim|motor|endurance|sensors|report
+    "flightwind_ros.quad.sim_cli",          # flightwind sim quad, tune quad
+    "flightwind_ros.turbine.bem_cli",       # flightwind bem point|surface
+    "flightwind_ros.turbine.electrical_cli",  # flightwind tune grid
+    "flightwind_ros.turbine.sim_cli",       # flightwind sim turbine, tune turbine
+    "flightwind_ros.graph.cli",             # flightwind run
+    "flightwind_ros.analysis.cli",          # flightwind analyze|replay|compare|export
+    "flightwind_ros.mavlink.cli",           # flightwind mavlink ...
 ]
 
 GROUPS = {
@@ -111,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _demo(args: argparse.Namespace) -> int:
     demo = None
-    for modname in ("flightwind_ros.graph.commands", "flightwind_ros.quad.commands"):
+    for modname in ("flightwind_ros.graph.cli", "flightwind_ros.quad.plant_cli"):
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as exc:
