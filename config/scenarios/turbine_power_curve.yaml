@@ -1,0 +1,17 @@
+# NREL 5-MW closed-loop power curve: steady winds 3-25 m/s. Each wind speed starts 5 % below its
+# equilibrium rotor speed and 2 deg below its equilibrium pitch; after settle_s the last average_s
+# are averaged. metrics.json gets `power_curve` (wind_m_s, rotor_rpm, pitch_deg, power_elec_w,
+# power_aero_w, thrust_n). Run: flightwind sim turbine --scenario config/scenarios/turbine_power_curve.yaml
+scenario:
+  name: turbine_power_curve
+  kind: power_curve
+  turbine_file: ../turbines/nrel5mw/turbine.yaml
+  electrical: ideal            # torque-following generator, P_elec = 0.944 T w
+  aero_model: table
+power_curve:
+  winds_m_s: [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 11.4, 12.0, 13.0, 14.0, 15.0, 16.0, 17.0,
+              18.0, 19.0, 20.0, 21.0, 22.0, 23.0, 24.0, 25.0]
+  settle_s: 200.0
+  average_s: 20.0
+  speed_factor: 0.95
+  pitch_offset_deg: -2.0

@@ -1,0 +1,57 @@
+# F450-class quadrotor (default vehicle). ROS 2 parameter file: every key is declared,
+# with unit and range, in flightwind_ros/quad/vehicle.py (VEHICLE_SCHEMA).
+# Sources and choices for each number: docs/quad_plant.md, "Vehicle parameters".
+/**:
+  ros__parameters:
+    name: f450
+    mass_kg: 1.2                       # task spec: DJI F450 frame + 4 motors/ESCs + FC + 4S 5 Ah pack
+    inertia_kg_m2: [0.02, 0.0, 0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 0.04]   # seed (Simscape body block)
+    rotors:
+      # 0.225 m arms (450 mm motor-to-motor diagonal) at 45 deg; rotor plane 4 cm above the CG.
+      # PX4 quad-X order: 1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW.
+      positions_m: [0.159099, -0.159099, 0.04, -0.159099, 0.159099, 0.04,
+                    0.159099, 0.159099, 0.04, -0.159099, -0.159099, 0.04]
+      spin: [1, 1, -1, -1]
+      drag_coefficient_n_s_m_rad: 0.0
+    prop:
+      # 8 x 4.5 in propeller (DJI's 4S recommendation for the 2212/920KV motor).
+      # Static coefficients C_T = 0.10, C_P = 0.04 (UIUC propeller data base, slow-flyer props of
+      # this size): k1 = C_T rho D^4 / (2 pi)^2, kq = C_P rho D^5 / (2 pi)^3 at rho = 1.225.
+      diameter_m: 0.2032
+      k1_n_s2: 5.29e-6
+      k2_n_s: 0.0                      # static C_T is flat over the rpm range -> k2 = 0 (seed form kept)
+      kq_n_m_s2: 6.84e-8
+      max_thrust_n: 10.0               # 1.02 kgf: static-thrust ceiling of an 8 in prop (stall cap)
+    motor:
+      kv_rpm_per_v: 920.0              # DJI 2212/920KV (F450 kit motor): Ke = Kt = 60/(2 pi KV)
+      resistance_ohm: 0.15             # winding ~0.1 ohm + ESC MOSFETs and wiring (assumption)
+      rotor_inertia_kg_m2: 3.0e-5      # 8 in prop (~1.5e-5) + motor bell (~1.5e-5), estimate
+      no_load_current_a: 0.5           # typical 22xx no-load current at 10 V
+    battery:
+      cells: 4
+      capacity_ah: 5.0
+      resistance_ohm: 0.03             # 4 x ~5 mOhm cells + leads and connector
+      initial_soc: 1.0
+      reserve_soc: 0.2
+      nominal_cell_v: 3.7
+      avionics_current_a: 0.3
+    payload:
+      mass_kg: 0.0
+      offset_m: [0.0, 0.0, 0.0]
+    drag:
+      cda_m2: [0.04, 0.04, 0.08]       # frontal ~0.04 m^2 x Cd ~1 (estimate); vertical incl. arms
+    ground:
+      contact_points_m: [0.12, -0.12, -0.10, -0.12, 0.12, -0.10,
+                         0.12, 0.12, -0.10, -0.12, -0.12, -0.10]
+      stiffness_n_m: 3000.0            # ~1 mm static sink per foot
+      damping_n_s_m: 35.0              # damping ratio ~0.6 per foot
+      friction_coefficient: 0.6
+      slip_velocity_m_s: 0.01
+    plant:
+      dt_s: 0.001                      # RK4 step: convergence test in test/test_quad_plant.py
+    imu:
+      rate_hz: 500.0
+    gps:
+      rate_hz: 10.0
+      horizontal_noise_m: 1.0          # seed: 1 m horizontal error
+      latency_s: 0.5                   # seed: 0.5 s delay

@@ -1,0 +1,264 @@
+"""Shared machinery of every flightwind node: parameters, QoS, timers, stats, ``main()``.
+
+A node is a subclass of :class:`FlightwindNode` that sets ``NODE_NAME``,
+``SCHEMA`` (its core parameters), ``PUBLICATIONS`` (relative topic -> (type,
+QoS kind), which also tells the recorder what to record) and implements
+:meth:`FlightwindNode.setup` (build the core object, publishers,
+subscriptions) and :meth:`FlightwindNode.start` (create the timers). Nodes do
+no physics: they turn parameters into core objects, call ``step`` from timers
+and callbacks, and publish.
+
+Start-up gate: with ``min_subscribers > 0`` the node starts its timers only
+when each of its publishers has that many subscribers (the recorder), so the
+first message is not lost to DDS discovery; ``start_timeout_s`` bounds the wait.
+
+Statistics: with ``stats_file`` set, the node writes at exit a JSON file with
+its per-topic publish counts, per-timer lateness samples (p50/p99/max), CPU time
+and wall time; ``scripts/bench_graph`` and the tests read them.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import resource
+import sys
+import time
+from typing import Callable
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema
+
+from .ros_params import declare_schema, merge_schemas, params_file_from_args
+
+# ------------------------------------------------------------------ QoS (REP 2003)
+#: Publishers of streams: reliable, so both best-effort subscribers and the reliable recorder match;
+#: a deep history keeps a briefly slow recorder from losing samples.
+STREAM_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Subscribers of sensor streams: best effort, shallow (newest sample wins).
+SENSOR_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
+                            reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+#: Commands: reliable, depth 10, both sides.
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Static data (planned path, run info): reliable, transient local, the last one kept.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+QOS_KINDS = {"stream": STREAM_PUB_QOS, "command": COMMAND_QOS, "latched": LATCHED_QOS}
+
+COMMON_SCHEMA = ParamSchema("node", [
+    Param("stats_file", "", "write publish counts, timer lateness and CPU time here at exit ('' = off)"),
+    Param("min_subscribers", 0, "start timers only once every publisher has this many subscribers",
+          min=0, max=100),
+    Param("start_timeout_s", 10.0, "longest wait for min_subscribers before starting anyway", "s",
+          min=0.0, max=600.0),
+])
+
+
+def percentile_summary(samples_ns: list[int]) -> dict:
+    """p50/p99/max (ms) and count of a list of nanosecond samples."""
+    if not samples_ns:
+        return {"count": 0, "p50_ms": None, "p99_ms": None, "max_ms": None}
+    s = sorted(samples_ns)
+    n = len(s)
+
+    def q(f):
+        return s[min(n - 1, int(round(f * (n - 1))))] * 1e-6
+    return {"count": n, "p50_ms": q(0.5), "p99_ms": q(0.99), "max_ms": s[-1] * 1e-6}
+
+
+class RateTimer:
+    """A node-clock timer at ``rate_hz`` that records how late each call is (ns)."""
+
+    def __init__(self, node: "FlightwindNode", name: str, rate_hz: float, callback: Callable[[], None]):
+        self.name = name
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.rate_hz = rate_hz
+        self.callback = callback
+        self.calls = 0
+        self.lateness_ns: list[int] = []
+        self._clock = node.get_clock()
+        self._t0 = self._clock.now().nanoseconds
+        self.timer = node.create_timer(self.period_ns * 1e-9, self._fire)
+
+    def _fire(self) -> None:
+        now = self._clock.now().nanoseconds
+        k = (now - self._t0) // self.period_ns
+        if len(self.lateness_ns) < 2_000_000:
+            self.lateness_ns.append(now - (self._t0 + k * self.period_ns))
+        self.calls += 1
+        self.callback()
+
+
+class FlightwindNode(Node):
+    """Base of every flightwind node (see the module docstring)."""
+
+    NODE_NAME = "flightwind_node"
+    NAMESPACE = ""
+    SCHEMA: ParamSchema = ParamSchema("empty", [])
+    #: relative topic -> (message type ``pkg/msg/Type``, QoS kind: stream | command | latched)
+    PUBLICATIONS: dict[str, tuple[str, str]] = {}
+
+    @classmethod
+    def full_schema(cls) -> ParamSchema:
+        """The node's schema plus the parameters every node has."""
+        return merge_schemas(cls.NODE_NAME, [COMMON_SCHEMA, cls.SCHEMA])
+
+    @classmethod
+    def recorded_topics(cls, namespace: str | None = None) -> dict[str, tuple[str, str]]:
+        """Absolute topic -> (type, QoS kind) of what this node publishes."""
+        ns = (cls.NAMESPACE if namespace is None else namespace).rstrip("/")
+        return {(t if t.startswith("/") else f"{ns}/{t}"): v for t, v in cls.PUBLICATIONS.items()}
+
+    def __init__(self, **kwargs):
+        kwargs.setdefault("namespace", self.NAMESPACE or None)
+        if kwargs["namespace"] is None:
+            del kwargs["namespace"]
+        super().__init__(self.NODE_NAME, **kwargs)
+        source = params_file_from_args(kwargs.get("cli_args") or sys.argv)
+        self.params = declare_schema(self, self.full_schema(), source=source)
+        self.timers_: list[RateTimer] = []
+        self.pubs: dict[str, object] = {}
+        self.pub_counts: dict[str, int] = {}
+        self.started = False
+        self._wall0 = time.monotonic()
+        self._cpu0 = time.process_time()
+        self.setup()
+        self._gate_deadline = time.monotonic() + self.params["start_timeout_s"]
+        if self.params["min_subscribers"] > 0 and self.pubs:
+            self._gate = self.create_timer(0.02, self._check_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._begin()
+
+    # ------------------------------------------------------------------ to override
+    def setup(self) -> None:
+        """Build the core object, publishers and subscriptions (called once, in __init__)."""
+
+    def start(self) -> None:
+        """Create the timers (called once the start-up gate opens)."""
+
+    def finish(self) -> None:
+        """Release resources at shutdown (close files); called before the node is destroyed."""
+
+    # ------------------------------------------------------------------ helpers
+    def publisher(self, topic: str):
+        """Publisher for a relative topic declared in PUBLICATIONS (QoS from its kind)."""
+        import importlib
+
+        msgtype, kind = self.PUBLICATIONS[topic]
+        pkg, _, name = msgtype.split("/")
+        cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+        pub = self.create_publisher(cls, topic, QOS_KINDS[kind])
+        self.pubs[topic] = pub
+        self.pub_counts[topic] = 0
+        return pub
+
+    def publish(self, topic: str, msg) -> None:
+        """Publish on a PUBLICATIONS topic, counting messages for the stats."""
+        self.pubs[topic].publish(msg)
+        self.pub_counts[topic] += 1
+
+    def rate_timer(self, name: str, rate_hz: float, callback: Callable[[], None]) -> RateTimer:
+        """A timer on the node clock (sim time under lockstep) that measures its lateness."""
+        t = RateTimer(self, name, rate_hz, callback)
+        self.timers_.append(t)
+        return t
+
+    def now_ns(self) -> int:
+        """Node clock now (ns): simulated time under use_sim_time."""
+        return self.get_clock().now().nanoseconds
+
+    def stamp(self):
+        """Header stamp from the node clock."""
+        return self.get_clock().now().to_msg()
+
+    def _check_gate(self) -> None:
+        ok = all(p.get_subscription_count() >= self.params["min_subscribers"] for p in self.pubs.values())
+        if ok or time.monotonic() > self._gate_deadline:
+            if not ok:
+                self.get_logger().warning(
+                    f"start-up gate: not every publisher has {self.params['min_subscribers']} subscriber(s) "
+                    f"after {self.params['start_timeout_s']} s; starting anyway")
+            self.destroy_timer(self._gate)
+            self._begin()
+
+    def _begin(self) -> None:
+        if not self.started:
+            self.started = True
+            self.start()
+
+    def stats(self) -> dict:
+        """Counts, lateness and CPU figures of this node so far."""
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        wall = time.monotonic() - self._wall0
+        cpu = time.process_time() - self._cpu0
+        return {
+            "node": self.get_fully_qualified_name(),
+            "pid": os.getpid(),
+            "published": dict(self.pub_counts),
+            "timers": {t.name: {"rate_hz": t.rate_hz, "calls": t.calls,
+                                "lateness": percentile_summary(t.lateness_ns)} for t in self.timers_},
+            "cpu_s": cpu, "wall_s": wall, "cpu_percent": 100.0 * cpu / wall if wall > 0 else None,
+            "max_rss_mb": ru.ru_maxrss / 1024.0,
+        }
+
+    def write_stats(self) -> None:
+        """Write :meth:`stats` to ``stats_file`` when set."""
+        path = self.params.get("stats_file")
+        if path:
+            tmp = f"{path}.tmp"
+            with open(tmp, "w", encoding="utf-8") as fh:
+                json.dump(self.stats(), fh, indent=1)
+            os.replace(tmp, path)
+
+
+def run_node(cls: type[FlightwindNode], args: list[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM (rclpy's handlers), with EventsExecutor; return an exit code.
+
+    A bad parameter exits with code 2 and one line naming the file, parameter, value and
+    allowed range; a SimulationError exits with code 3.
+    """
+    from rclpy.executors import ExternalShutdownException
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl rejects malformed --ros-args / parameter files here
+        print(f"{cls.NODE_NAME}: cannot start: {exc}", file=sys.stderr, flush=True)
+        return 2
+    node = None
+    rc = 0
+    try:
+        node = cls()
+        try:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        except ImportError:  # pragma: no cover - older rclpy
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ConfigError as exc:
+        print(f"{cls.NODE_NAME}: configuration error: {exc}", file=sys.stderr, flush=True)
+        rc = 2
+    except SimulationError as exc:
+        print(f"{cls.NODE_NAME}: simulation stopped: {exc}", file=sys.stderr, flush=True)
+        rc = 3
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.finish()
+                node.write_stats()
+            finally:
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return rc

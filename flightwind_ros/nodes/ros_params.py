@@ -1,0 +1,124 @@
+"""Declare the parameters of a core :class:`ParamSchema` on an rclpy node.
+
+Every schema parameter becomes a ROS parameter with a ``ParameterDescriptor``
+(description with unit and allowed values, ``FloatingPointRange`` /
+``IntegerRange`` when bounded, ``read_only``: the core objects are built once
+at start-up, so a later change would silently do nothing).
+
+Typing: rclpy refuses an integer file value (``mass_kg: 1``) for a double
+parameter. The values given to the node (``--params-file`` or overrides) are
+therefore validated by the schema first, which converts int -> float and
+reports bad values as a :class:`ConfigError` naming the file, parameter, value
+and allowed range; only then are they declared, with the converted value.
+Unknown names in the file are errors too (rclpy would ignore them).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from typing import Any, Mapping, Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema
+
+INT64_MAX = 2**63 - 1
+# Parameters every rclpy node has whatever its schema.
+ROS_BUILTIN = {"use_sim_time", "start_type_description_service"}
+
+
+def params_file_from_args(args: Sequence[str] | None = None) -> str | None:
+    """The last ``--params-file`` given after ``--ros-args`` (for error messages)."""
+    args = list(sys.argv if args is None else args)
+    found = None
+    for i, a in enumerate(args):
+        if a == "--params-file" and i + 1 < len(args):
+            found = args[i + 1]
+    return found
+
+
+def descriptor_for(p: Param) -> ParameterDescriptor:
+    """The ROS descriptor of one schema parameter."""
+    text = p.description
+    if p.unit:
+        text += f" [{p.unit}]"
+    text += f" ({p.allowed()})"
+    d = ParameterDescriptor(name=p.name, description=text, read_only=True)
+    if p.choices:
+        d.additional_constraints = "one of: " + ", ".join(map(str, p.choices))
+    if p.min_exclusive:
+        d.additional_constraints = (d.additional_constraints + "; " if d.additional_constraints else "") + \
+            f"strictly greater than {p.min}"
+    if p.kind is float and (p.min is not None or p.max is not None):
+        lo = -math.inf if p.min is None else float(p.min)
+        hi = math.inf if p.max is None else float(p.max)
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif p.kind is int and (p.min is not None or p.max is not None):
+        lo = -INT64_MAX if p.min is None else int(math.ceil(p.min))
+        hi = INT64_MAX if p.max is None else int(math.floor(p.max))
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
+    return d
+
+
+def given_values(node) -> dict:
+    """The parameter values handed to ``node`` (files and overrides), flat."""
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    return {name: p.value for name, p in overrides.items()}
+
+
+def declare_schema(node, schema: ParamSchema, source: str | None = None,
+                   extra_allowed: Sequence[str] = ()) -> dict:
+    """Validate the node's given parameters against ``schema``, declare them all, return the flat dict.
+
+    Raises :class:`ConfigError` on a bad or unknown value.
+    """
+    given = {k: v for k, v in given_values(node).items()
+             if k not in ROS_BUILTIN and k not in extra_allowed and not k.startswith("qos_overrides.")}
+    values = schema.validate(given, source=source)
+    for p in schema.params:
+        v = values[p.name]
+        if p.is_array and len(v) == 0:
+            from rclpy.parameter import Parameter
+
+            kind = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
+                    str: Parameter.Type.STRING_ARRAY, bool: Parameter.Type.BOOL_ARRAY}[p.kind]
+            node.declare_parameter(p.name, kind, descriptor_for(p), ignore_override=True)
+            continue
+        node.declare_parameter(p.name, v, descriptor_for(p), ignore_override=True)
+    return values
+
+
+def merge_schemas(name: str, parts: Mapping[str, ParamSchema] | Sequence[ParamSchema]) -> ParamSchema:
+    """One schema from several; with a mapping, each part's names get ``prefix.`` (empty = none).
+
+    Cross-field checks of a prefixed part run on its own sub-dict.
+    """
+    from flightwind_ros.core.params import subtree
+
+    pairs = list(parts.items()) if isinstance(parts, Mapping) else [("", s) for s in parts]
+    params: list[Param] = []
+    checks = []
+    for prefix, schema in pairs:
+        for p in schema.params:
+            if prefix:
+                p = dataclasses.replace(p, name=f"{prefix}.{p.name}")
+            params.append(p)
+        for check in schema.checks:
+            if prefix:
+                def wrapped(flat, _c=check, _p=prefix):
+                    try:
+                        _c(subtree(flat, _p))
+                    except ConfigError as err:
+                        raise ConfigError(f"{_p}.{err.key}", err.value, err.allowed, err.source) from None
+                checks.append(wrapped)
+            else:
+                checks.append(check)
+    return ParamSchema(name, params, checks)
+
+
+def to_ros_value(value: Any) -> Any:
+    """A value as rclpy accepts it (lists stay lists; numpy scalars -> Python)."""
+    if hasattr(value, "item") and not isinstance(value, (list, tuple)):
+        return value.item()
+    return value

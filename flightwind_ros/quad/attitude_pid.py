@@ -1,0 +1,141 @@
+"""Attitude PID on the quaternion error, with filtered derivative, anti-windup and output saturation.
+
+Error: ``q_e = q⁻¹ ⊗ q_d`` (body frame, current -> desired), error vector
+``e = 2 sign(q_e,w) vec(q_e)`` (rad; equals the rotation vector for small errors and
+takes the short way round for large ones, no Euler-angle singularity).
+
+Per body axis a parallel PID produces an angular-acceleration command (rad/s²),
+so the gains are inertia-free (the loop per axis is a double integrator 1/s²
+behind the motor lag); the torque is ``τ = J α + ω × J ω`` (gyroscopic term
+cancelled). The PID is exactly :class:`flightwind_ros.core.pid.PID` (backward-Euler
+filtered derivative with time constant ``tau_d_s``, back-calculation or clamping
+anti-windup, output saturation ±``max_*_accel``) fused into one scalar routine for
+the three axes: ``core.pid.PID.step`` costs ~4 µs per axis here, which a 1 kHz
+loop in a 50× real-time runner cannot afford; test_attitude_pid checks the two
+agree sample by sample.
+
+Default gains (roll/pitch kp = 36 1/s², kd = 10 1/s, ki = 7 1/s³, tau_d = 2 ms) come
+from the loop shaping in ``flightwind tune quad``: with the F450's 37 ms motor time
+constant and a 1.5-sample delay they give ~48° phase margin and ~17 rad/s closed-loop
+bandwidth (the seed's P = 8.5, I = 1.2, D = 0.3 are in volts for its model, not transferable).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+from flightwind_ros.core.params import Param
+
+ATTITUDE_PID_PARAMS = [
+    Param("attitude.rate_hz", 1000.0, "attitude-loop sample rate", "Hz", min=10.0, max=10000.0),
+    Param("attitude.kp", [36.0, 36.0, 9.0], "proportional gain roll, pitch, yaw (angular accel per rad)",
+          "1/s^2", length=3, min=0.0),
+    Param("attitude.ki", [7.0, 7.0, 1.0], "integral gain", "1/s^3", length=3, min=0.0),
+    Param("attitude.kd", [10.0, 10.0, 5.0], "derivative gain", "1/s", length=3, min=0.0),
+    Param("attitude.tau_d_s", 0.002, "derivative filter time constant", "s", min=0.0),
+    Param("attitude.max_accel_rad_s2", [200.0, 200.0, 40.0], "output saturation (angular acceleration)",
+          "rad/s^2", length=3, min=0.0, min_exclusive=True),
+    Param("attitude.anti_windup", "backcalc", "integrator protection", choices=("backcalc", "clamp", "none")),
+    Param("attitude.gyroscopic_compensation", True, "add omega x J omega to the torque"),
+]
+
+
+def quaternion_error(q: Sequence[float], qd: Sequence[float]) -> tuple:
+    """Error vector 2 sign(w) vec(q⁻¹ ⊗ q_d) (rad, body axes)."""
+    aw, ax, ay, az = q[0], -q[1], -q[2], -q[3]
+    bw, bx, by, bz = qd
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    s = 2.0 if w >= 0 else -2.0
+    return s * x, s * y, s * z
+
+
+class AttitudePID:
+    """Three-axis attitude PID stepped at ``1/attitude.rate_hz``; :meth:`step` returns body torque (N m)."""
+
+    def __init__(self, params: Mapping, inertia_kg_m2):
+        p = self.p = dict(params)
+        self.dt_s = dt = 1.0 / p["attitude.rate_hz"]
+        self.kp = list(p["attitude.kp"])
+        self.ki = list(p["attitude.ki"])
+        self.kd = list(p["attitude.kd"])
+        tau = p["attitude.tau_d_s"]
+        self.a = tau / (tau + dt)
+        self.b = [kd / (tau + dt) for kd in self.kd]
+        self.u_max = list(p["attitude.max_accel_rad_s2"])
+        self.mode = p["attitude.anti_windup"]
+        kb = []
+        for kp, ki, kd in zip(self.kp, self.ki, self.kd):
+            if ki > 0 and kd > 0 and kp > 0:
+                k = 1.0 / math.sqrt((kp / ki) * (kd / kp))
+            elif ki > 0 and kp > 0:
+                k = ki / kp
+            else:
+                k = 1.0 / dt
+            kb.append(min(k, 1.0 / dt))
+        self.kb = kb
+        self.J = [[float(inertia_kg_m2[i][j]) for j in range(3)] for i in range(3)]
+        self.gyro = bool(p["attitude.gyroscopic_compensation"])
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear integrators and derivative memory."""
+        self.i_term = [0.0, 0.0, 0.0]
+        self.d_term = [0.0, 0.0, 0.0]
+        self.e_prev = None
+        self.alpha_cmd = (0.0, 0.0, 0.0)
+        self.error = (0.0, 0.0, 0.0)
+        self.saturated = False
+
+    def step(self, q, omega, qd, alpha_ff=(0.0, 0.0, 0.0)) -> tuple:
+        """Torque (N m, body FLU) driving attitude ``q`` (wxyz) with rate ``omega`` (rad/s) to ``qd``."""
+        e = quaternion_error(q, qd)
+        self.error = e
+        ep = self.e_prev if self.e_prev is not None else e
+        self.e_prev = e
+        dt, a = self.dt_s, self.a
+        out = [0.0, 0.0, 0.0]
+        sat_any = False
+        mode = self.mode
+        for i in range(3):
+            ei = e[i]
+            d = a * self.d_term[i] + self.b[i] * (ei - ep[i])
+            self.d_term[i] = d
+            v = self.kp[i] * ei + self.i_term[i] + d + alpha_ff[i]
+            um = self.u_max[i]
+            u = um if v > um else (-um if v < -um else v)
+            di = self.ki[i] * ei * dt
+            if u != v:
+                sat_any = True
+                if mode == "backcalc":
+                    di += self.kb[i] * (u - v) * dt
+                elif mode == "clamp" and di * (v - u) > 0:
+                    di = 0.0
+            self.i_term[i] += di
+            out[i] = u
+        self.saturated = sat_any
+        self.alpha_cmd = tuple(out)
+        J = self.J
+        ax, ay, az = out
+        tx = J[0][0] * ax + J[0][1] * ay + J[0][2] * az
+        ty = J[1][0] * ax + J[1][1] * ay + J[1][2] * az
+        tz = J[2][0] * ax + J[2][1] * ay + J[2][2] * az
+        if self.gyro:
+            wx, wy, wz = omega
+            hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
+            hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
+            hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
+            tx += wy * hz - wz * hy
+            ty += wz * hx - wx * hz
+            tz += wx * hy - wy * hx
+        return tx, ty, tz
+
+    def linear_controller(self, axis: int):
+        """The continuous-time equivalent C(s) = kp + ki/s + kd s/(tau_d s + 1) of ``axis`` (python-control)."""
+        import control
+
+        s = control.tf("s")
+        tau = self.p["attitude.tau_d_s"]
+        return self.kp[axis] + self.ki[axis] / s + self.kd[axis] * s / (tau * s + 1)

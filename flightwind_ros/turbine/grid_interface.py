@@ -1,0 +1,611 @@
+"""The turbine's electrical system in one object: DFIG + rotor/grid-side converters +
+DC link + transformer/grid + LVRT, stepped from the mechanical loop.
+
+Use::
+
+    gi = GridInterface.from_config(None)                  # shipped defaults (config/turbines/nrel5mw/dfig.yaml)
+    gi.reset(omega_gen_rad_s, torque_ref_nm)              # electrical steady state
+    out = gi.step(dt_s, omega_gen_rad_s, torque_ref_nm, t_s)   # advance to t_s + dt_s
+    J dw/dt = T_shaft_hss - out["torque_em_nm"]           # in the runner
+
+Sign conventions
+----------------
+* ``torque_em_nm``: electromagnetic torque on the generator (high-speed) shaft, **positive
+  when generating**, acting *against* the rotation; same sign as ``torque_ref_nm`` (the NREL
+  controller's generator-torque command).
+* Powers are generator convention: ``p_*_w > 0`` = delivered towards the grid,
+  ``q_*_var > 0`` = reactive power delivered (over-excited / capacitive).
+* ``i_q_pu`` is the reactive current at the turbine terminals in pu of rated current,
+  positive capacitive (voltage supporting); ``i_rotor_pu`` is the rotor-current magnitude
+  referred to the stator (pu), the quantity the converter limit applies to.
+
+Electrical network (per unit, synchronous frame at nominal frequency, motor-convention
+current states ``x = [i_s, i_r, i_f]``: stator, rotor, grid filter)::
+
+    source v_th --[R_l, L_l]-- terminal v_t --+-- stator (DFIG, dfig.py)
+                                              +-- [R_f, L_f] -- GSC voltage v_c
+
+The stator-line loop, rotor loop and filter loop give ``M p x = w_b (E u - (R + j W M) x)``;
+it is linear at a given rotor speed. Both converters are digital (``rsc.sample_rate_hz``,
+one-sample delay, zero-order hold). The plant is discretised exactly over one sample
+(``scipy.linalg.expm``); with the linear controllers it forms a linear sampled system that
+is lifted exactly over a whole mechanical step when nothing nonlinear happens
+("fast" mode: one 14x14 mat-vec per step, cached per rotor-speed bin). During dips,
+crowbar/chopper action, voltage saturation or after events, the same sampled model runs
+sample by sample with saturation, anti-windup, protection and LVRT logic ("detailed"
+mode). Both modes give the same numbers in the linear regime (``test_fast_equals_detailed``).
+The DC link ``d(C V^2/2)/dt = P_gsc - P_rsc - P_chopper`` is nonlinear and integrated per
+sample (detailed) or by the trapezoidal rule per step (fast), with the rotor power fed
+forward to the GSC and a PI on the DC voltage.
+
+Lumped extra loss: NREL's 94.4 % generator efficiency is more than the equivalent circuit's
+copper loss; the difference at the rated point is lumped as a loss proportional to shaft
+power (core, stray-load, switching, transformer) and subtracted from ``p_grid_w``
+(set ``dfig.rated_efficiency: 0`` to keep copper losses only).
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail, read_ros_params
+from flightwind_ros.core.paths import config_path
+from flightwind_ros.turbine import converter as conv
+from flightwind_ros.turbine.dfig import (DFIG_PARAMS, DFIGParameters, J2, I2, _check_dfig, operating_point,
+                                         real_matrix)
+from flightwind_ros.turbine.grid import GRID_PARAMS, Grid
+from flightwind_ros.turbine.lvrt import LVRT_PARAMS, LVRTController, LVRTSettings, _check_lvrt, curve_voltage
+
+log = logging.getLogger(__name__)
+
+SIM_PARAMS = [
+    Param("dfig.rated_speed_rpm", 1173.7, "rated generator speed (NREL 5-MW)", "rpm", min=100.0, max=5000.0),
+    Param("dfig.rated_torque_nm", 43093.55, "rated generator torque on the HSS (NREL 5-MW)", "N m", min=1.0,
+          max=1e7),
+    Param("control.stator_q_ref_pu", 0.0, "stator reactive power reference in normal operation (gen conv.)", "pu",
+          min=-0.5, max=0.5),
+    Param("sim.speed_bin_pu", 2e-4, "rotor-speed quantisation of the cached discrete matrices", "pu",
+          min=1e-6, max=1e-2),
+    Param("sim.fast_mode", True, "lift the sampled linear model over whole steps when nothing nonlinear happens"),
+    Param("sim.settle_s", 0.3, "time after a detailed-mode event before fast mode resumes", "s", min=0.0, max=10.0),
+]
+
+
+def _check_rated(v: dict) -> None:
+    p = DFIGParameters.from_flat(v)
+    w = v["dfig.rated_speed_rpm"] * math.pi / 30.0
+    s = p.slip(w)
+    if not -0.5 < s < 0.5:
+        fail("dfig.rated_speed_rpm", v["dfig.rated_speed_rpm"],
+             f"gives slip {s:.3f}; a DFIG works within |slip| < 0.5 of {p.omega_sync_mech * 30 / math.pi:.1f} rpm")
+
+
+GRID_INTERFACE_SCHEMA = ParamSchema(
+    "grid_interface", DFIG_PARAMS + conv.CONVERTER_PARAMS + GRID_PARAMS + LVRT_PARAMS + SIM_PARAMS,
+    checks=(_check_dfig, conv._check_converter, _check_lvrt, _check_rated))
+
+DEFAULT_CONFIG = ("turbines", "nrel5mw", "dfig.yaml")
+
+
+def _cplx(a, i):
+    return complex(a[i], a[i + 1])
+
+
+@dataclass
+class _Sampled:
+    phi: np.ndarray
+    gam: np.ndarray
+    ct: np.ndarray
+    dt: np.ndarray
+
+
+class GridInterface:
+    """DFIG + converters + DC link + grid + LVRT with a mechanical-step API (see module doc)."""
+
+    def __init__(self, values: dict | None = None, source: str | None = None):
+        v = GRID_INTERFACE_SCHEMA.validate(values or {}, source=source)
+        self.values = v
+        self.p = p = DFIGParameters.from_flat(v)
+        self.grid = Grid.from_flat(v, p.f_hz)
+        self.lvrt_settings = LVRTSettings.from_flat(v)
+        self.ts = 1.0 / v["rsc.sample_rate_hz"]
+        self.rl, self.ll = self.grid.r_pu, self.grid.x_pu
+        self.rf, self.lf = v["gsc.filter_r_pu"], v["gsc.filter_l_pu"]
+        self.lr_transient = p.lr - p.lm ** 2 / p.ls
+        self.rsc_gains = conv.imc_current_pi(v["rsc.bandwidth_hz"], self.lr_transient, p.rr, p.omega_b)
+        self.gsc_gains = conv.imc_current_pi(v["gsc.bandwidth_hz"], self.lf, self.rf, p.omega_b)
+        self.vdc_ref = v["dc_link.voltage_ref_v"]
+        self.cdc = v["dc_link.capacitance_f"]
+        self.dc_gains = conv.dc_link_pi(v["dc_link.bandwidth_hz"], self.cdc, self.vdc_ref)
+        self.ir_lim = v["rsc.current_limit_pu"]
+        self.ir_trip = v["rsc.current_trip_pu"]
+        self.if_lim = v["gsc.current_limit_pu"]
+        self.m_max = v["rsc.modulation_max"]
+        self.r_cb = v["crowbar.resistance_pu"]
+        self.r_ch = v["chopper.resistance_ohm"]
+        self.vdc_trip = v["dc_link.trip_v"]
+        self.q_ref = v["control.stator_q_ref_pu"]
+        self.bin = v["sim.speed_bin_pu"]
+        self.fast_enabled = v["sim.fast_mode"]
+        self.settle_s = v["sim.settle_s"]
+        self._sampled_cache: dict = {}
+        self._lifted_cache: dict = {}
+        self.loss_fraction = self._extra_loss_fraction()
+        self.lvrt = LVRTController(self.lvrt_settings, v["crowbar.on_current_pu"], v["crowbar.off_current_pu"],
+                                   v["crowbar.on_dc_v"], v["crowbar.min_on_s"], v["chopper.on_v"],
+                                   v["chopper.off_v"], v["crowbar.max_on_s"])
+        self.t = 0.0
+        self._reset_state()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_config(cls, path=None, overrides: dict | None = None) -> "GridInterface":
+        """Load a ros__parameters file (None = shipped ``config/turbines/nrel5mw/dfig.yaml``)."""
+        path = config_path(*DEFAULT_CONFIG) if path is None else path
+        values = read_ros_params(path)
+        if overrides:
+            values.update(overrides)
+        return cls(values, source=str(path))
+
+    def _extra_loss_fraction(self) -> float:
+        eta = self.values["dfig.rated_efficiency"]
+        if eta <= 0:
+            return 0.0
+        op = self.rated_point()
+        p_out = -(op["p_s_pu"] + op["p_r_pu"])
+        p_mech = -op["p_mech_pu"]
+        k = p_out / p_mech - eta
+        if k < 0:
+            raise ConfigError("dfig.rated_efficiency", eta,
+                              f"must not exceed the copper-loss-only efficiency {p_out / p_mech:.4f} of this machine")
+        return k
+
+    def rated_point(self) -> dict:
+        """Equivalent-circuit operating point at the rated speed and torque (unity stator PF)."""
+        v = self.values
+        w = v["dfig.rated_speed_rpm"] * math.pi / 30.0
+        return operating_point(self.p, self.p.slip(w), -v["dfig.rated_torque_nm"] / self.p.t_base_nm, 0.0)
+
+    # ------------------------------------------------------------------ network model
+    def continuous_model(self, omega_r_pu: float, crowbar: bool = False):
+        """(A, B, Ct, Dt): dx/dt = A x + B u, v_t = Ct x + Dt u; u = [v_th, v_r, v_c] (d,q each), SI time."""
+        p = self.p
+        ll, lf = self.ll, self.lf
+        m = np.array([[ll + p.ls, p.lm, ll], [p.lm, p.lr, 0.0], [ll, 0.0, ll + lf]])
+        rr = p.rr + (self.r_cb if crowbar else 0.0)
+        r = np.array([[self.rl + p.rs, 0.0, self.rl], [0.0, rr, 0.0], [self.rl, 0.0, self.rl + self.rf]])
+        w = np.diag([1.0, 1.0 - omega_r_pu, 1.0])
+        e = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, -1.0]])
+        minv = np.linalg.inv(m)
+        a = -p.omega_b * real_matrix(minv @ r + 1j * minv @ w @ m)
+        b = p.omega_b * real_matrix(minv @ e)
+        sel = np.hstack([I2, np.zeros((2, 2)), I2])           # line current i_s + i_f
+        zl = self.rl * I2 + self.ll * J2
+        ct = -zl @ sel - (self.ll / p.omega_b) * sel @ a
+        dt = np.hstack([I2, np.zeros((2, 4))]) - (self.ll / p.omega_b) * sel @ b
+        return a, b, ct, dt
+
+    def _sampled(self, key: int, crowbar: bool) -> _Sampled:
+        ck = (key, crowbar)
+        s = self._sampled_cache.get(ck)
+        if s is None:
+            a, b, ct, dt = self.continuous_model(key * self.bin, crowbar)
+            n, m = a.shape[0], b.shape[1]
+            big = np.zeros((n + m, n + m))
+            big[:n, :n] = a
+            big[:n, n:] = b
+            e = scipy.linalg.expm(big * self.ts)
+            s = _Sampled(e[:n, :n].copy(), e[:n, n:].copy(), ct, dt)
+            self._sampled_cache[ck] = s
+        return s
+
+    def closed_loop_matrices(self, key: int):
+        """One-sample closed-loop map xi+ = F xi + G e (normal operation, no saturation).
+
+        xi = [x(6), z_r(2), z_f(2), v_r applied(2), v_c applied(2)], e = [v_th, i_r_ref, i_f_ref].
+        """
+        s = self._sampled(key, False)
+        p, ts = self.p, self.ts
+        wr = key * self.bin
+        kr, kf = self.rsc_gains, self.gsc_gains
+        f = np.zeros((14, 14))
+        g = np.zeros((14, 6))
+        f[0:6, 0:6] = s.phi
+        f[0:6, 10:14] = s.gam[:, 2:6]
+        g[0:6, 0:2] = s.gam[:, 0:2]
+        f[6:8, 6:8] = I2
+        f[6:8, 2:4] = -ts * I2
+        g[6:8, 2:4] = ts * I2
+        f[8:10, 8:10] = I2
+        f[8:10, 4:6] = -ts * I2
+        g[8:10, 4:6] = ts * I2
+        # RSC: v_r = Kp (ir* - ir) + Ki z_r + (1 - wr) J (Lm i_s + Lr i_r)
+        f[10:12, 2:4] = -kr.kp * I2 + (1 - wr) * p.lr * J2
+        f[10:12, 0:2] = (1 - wr) * p.lm * J2
+        f[10:12, 6:8] = kr.ki * I2
+        g[10:12, 2:4] = kr.kp * I2
+        # GSC: v_c = v_t - Lf J i_f - Kp (if* - if) - Ki z_f, v_t = Ct x + Dt [v_th, v_r, v_c]
+        f[12:14, 0:6] = s.ct
+        f[12:14, 4:6] += -self.lf * J2 + kf.kp * I2
+        f[12:14, 8:10] = -kf.ki * I2
+        f[12:14, 10:14] = s.dt[:, 2:6]
+        g[12:14, 0:2] = s.dt[:, 0:2]
+        g[12:14, 4:6] = -kf.kp * I2
+        return f, g
+
+    def linearised_loop(self, omega_gen_rad_s: float, loop: str = "rsc", axis: int = 0):
+        """Loop gain of the full sampled model broken at one converter-voltage command channel.
+
+        ``loop`` "rsc" or "gsc", ``axis`` 0 = d, 1 = q; the other channels stay closed. The model is
+        the full network (stator and line transients, filter, decoupling, one-sample delay) at this
+        speed. Returns python-control discrete ``(L, T)``: loop gain (negative-feedback convention)
+        and the closed loop from that channel's current reference to its current.
+        """
+        import control
+
+        key = self._key(omega_gen_rad_s)
+        f, g = self.closed_loop_matrices(key)
+        row = (10 if loop == "rsc" else 12) + axis
+        ref_col = (2 if loop == "rsc" else 4) + axis
+        out_state = (2 if loop == "rsc" else 4) + axis
+        fo = f.copy()
+        fo[row, :] = 0.0
+        b = np.zeros((14, 1))
+        b[row, 0] = 1.0
+        c = f[row:row + 1, :]
+        lgain = control.ss(fo, b, -c, np.zeros((1, 1)), self.ts)
+        cl = control.ss(f, g[:, ref_col:ref_col + 1], np.eye(14)[out_state:out_state + 1, :], np.zeros((1, 1)),
+                        self.ts)
+        return lgain, cl
+
+    def _lifted(self, key: int, n: int):
+        lk = (key, n)
+        lf = self._lifted_cache.get(lk)
+        if lf is None:
+            f, g = self.closed_loop_matrices(key)
+            big = np.zeros((20, 20))
+            big[:14, :14] = f
+            big[:14, 14:] = g
+            big[14:, 14:] = np.eye(6)
+            pw = np.linalg.matrix_power(big, n)
+            lf = (pw[:14, :14].copy(), pw[:14, 14:].copy())
+            self._lifted_cache[lk] = lf
+        return lf
+
+    # ------------------------------------------------------------------ state
+    def _reset_state(self):
+        self.x = np.zeros(6)
+        self.zr = np.zeros(2)
+        self.zf = np.zeros(2)
+        self.wr = np.zeros(2)
+        self.wc = np.zeros(2)
+        self.vdc = self.vdc_ref
+        self.dc_int_w = 0.0
+        self.tripped = False
+        self.trip_reason = ""
+        self.crowbar = False
+        self.chopper = False
+        self._last_event_t = -math.inf
+        self.peak_converter_current_pu = 0.0
+        self.peak_rotor_current_pu = 0.0
+        self.mode = "fast"
+        self.p_chop_w = 0.0
+        self.e_chop_j = 0.0
+        self._lvrt_start_t = None
+
+    def _key(self, omega_gen_rad_s: float) -> int:
+        return int(round(self.p.omega_r_pu(omega_gen_rad_s) / self.bin))
+
+    def _vr_max(self) -> float:
+        return conv.converter_voltage_limit_pu(self.vdc, self.p.turns_ratio * self.p.v_ll_v, self.m_max)
+
+    def _vc_max(self) -> float:
+        return conv.converter_voltage_limit_pu(self.vdc, self.values["gsc.ac_voltage_v"], self.m_max)
+
+    def _refs(self, x, vt: complex, te_gen_pu: float, lvrt_mode: bool, p_pi_pu: float):
+        """Rotor- and filter-current references from torque, reactive and DC-link demands."""
+        p = self.p
+        i_s = complex(x[0], x[1])
+        i_r = complex(x[2], x[3])
+        i_f = complex(x[4], x[5])
+        vt_mag = abs(vt)
+        vhat = vt / vt_mag if vt_mag > 1e-3 else 1.0 + 0j
+        if lvrt_mode:
+            psi = -1j * vt                                       # forced stator flux, ignores natural flux
+            iq_total = self.lvrt.iq_ref(0.0)
+        else:
+            psi = p.ls * i_s + p.lm * i_r
+            iq_total = self.q_ref / max(vt_mag, 0.05)
+        psi_mag = max(abs(psi), 0.02)
+        psihat = psi / psi_mag
+        # stator reactive current (gen conv, capacitive +) -> rotor current along psi
+        i_par = (psi_mag + p.ls * iq_total) / p.lm
+        i_par = max(-self.ir_lim, min(self.ir_lim, i_par))
+        i_perp = te_gen_pu * p.ls / (p.lm * psi_mag)
+        room = math.sqrt(max(self.ir_lim ** 2 - i_par ** 2, 0.0))
+        i_perp = max(-room, min(room, i_perp))
+        ir_ref = (i_par + 1j * i_perp) * psihat
+        # GSC: active current for the DC link (rotor power feed-forward + PI), no reactive by default
+        p_rotor_in = (complex(self.wr[0], self.wr[1]) * i_r.conjugate()).real
+        i_act = (p_rotor_in + p_pi_pu) / max(vt_mag, 0.05)
+        i_act = max(-self.if_lim, min(self.if_lim, i_act))
+        if_ref = i_act * vhat
+        return ir_ref, if_ref
+
+    def _dc_pi(self, dt: float, integrate: bool = True) -> float:
+        err = self.vdc_ref - self.vdc
+        if integrate:
+            self.dc_int_w += self.dc_gains.ki * err * dt
+        return (self.dc_gains.kp * err + self.dc_int_w) / self.p.s_base_va
+
+    def reset(self, omega_gen_rad_s: float, torque_ref_nm: float, t_s: float = 0.0) -> dict:
+        """Put every electrical state at its steady state for this speed and torque; returns the outputs."""
+        self._reset_state()
+        self.t = t_s
+        key = self._key(omega_gen_rad_s)
+        f, g = self.closed_loop_matrices(key)
+        te = torque_ref_nm / self.p.t_base_nm
+        vth = self.grid.source_dq(t_s)
+        xi = np.zeros(14)
+        op = operating_point(self.p, 1.0 - key * self.bin, -te, -self.q_ref, complex(*vth))
+        xi[0:2] = op["i_s"].real, op["i_s"].imag
+        xi[2:4] = op["i_r"].real, op["i_r"].imag
+        xi[10:12] = op["v_r"].real, op["v_r"].imag
+        self.lvrt.reset(1.0)
+        p_pi = 0.0
+        inv = np.linalg.inv(np.eye(14) - f)
+        for _ in range(60):
+            x = xi[0:6]
+            vt = self._vt(key, xi)
+            self.wr = xi[10:12]
+            ir_ref, if_ref = self._refs(x, vt, te, False, p_pi)
+            e = np.array([vth[0], vth[1], ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag])
+            new = inv @ (g @ e)
+            p_r = (complex(new[10], new[11]) * complex(new[2], new[3]).conjugate()).real
+            p_g = (complex(new[12], new[13]) * complex(new[4], new[5]).conjugate()).real
+            p_pi += p_r - p_g
+            done = np.max(np.abs(new - xi)) < 1e-12 and abs(p_r - p_g) < 1e-12
+            xi = new
+            if done:
+                break
+        self._set_xi(xi)
+        self.dc_int_w = p_pi * self.p.s_base_va
+        v_t = abs(self._vt(key, xi))
+        self.lvrt.reset(v_t)
+        return self._outputs(omega_gen_rad_s, key)
+
+    def _xi(self):
+        return np.concatenate([self.x, self.zr, self.zf, self.wr, self.wc])
+
+    def _set_xi(self, xi):
+        self.x = xi[0:6].copy()
+        self.zr = xi[6:8].copy()
+        self.zf = xi[8:10].copy()
+        self.wr = xi[10:12].copy()
+        self.wc = xi[12:14].copy()
+
+    def _vt(self, key: int, xi=None, vth=None, crowbar: bool = False) -> complex:
+        s = self._sampled(key, crowbar)
+        if xi is None:
+            xi = self._xi()
+        if vth is None:
+            vth = self.grid.source_dq(self.t)
+        u = np.array([vth[0], vth[1], xi[10], xi[11], xi[12], xi[13]])
+        v = s.ct @ xi[0:6] + s.dt @ u
+        return complex(v[0], v[1])
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, dt_s: float, omega_gen_rad_s: float, torque_ref_nm: float, t_s: float | None = None) -> dict:
+        """Advance the electrical states from ``t_s`` (default: internal time) by ``dt_s``; return outputs."""
+        if t_s is not None:
+            self.t = t_s
+        key = self._key(omega_gen_rad_s)
+        n = max(1, int(round(dt_s / self.ts)))
+        te = torque_ref_nm / self.p.t_base_nm
+        if self.tripped:
+            self.t += dt_s
+            return self._outputs(omega_gen_rad_s, key)
+        t_end = self.t + n * self.ts
+        use_fast = (self.fast_enabled and not self.crowbar and not self.chopper and not self.lvrt.active
+                    and self.grid.is_quiet(self.t, t_end + self.ts) and self.t - self._last_event_t >= self.settle_s)
+        done = False
+        if use_fast:
+            done = self._fast_step(key, n, te)
+        if not done:
+            self.mode = "detailed"
+            self._detailed_steps(key, n, te)
+        else:
+            self.mode = "fast"
+        self.t = t_end
+        if not np.all(np.isfinite(self.x)):
+            raise SimulationError(f"electrical state not finite at t = {self.t:.4f} s: x = {self.x}")
+        return self._outputs(omega_gen_rad_s, key)
+
+    def _fast_step(self, key: int, n: int, te: float) -> bool:
+        fn, gn = self._lifted(key, n)
+        xi0 = self._xi()
+        vth = self.grid.source_dq(self.t)
+        vt0 = self._vt(key, xi0, vth)
+        p_pi = self._dc_pi(0.0, integrate=False)
+        ir_ref, if_ref = self._refs(self.x, vt0, te, False, p_pi)
+        e = np.array([vth[0], vth[1], ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag])
+        xi1 = fn @ xi0 + gn @ e
+        vr_max, vc_max = 0.98 * self._vr_max(), 0.98 * self._vc_max()
+        if (math.hypot(xi1[10], xi1[11]) > vr_max or math.hypot(xi1[12], xi1[13]) > vc_max
+                or math.hypot(xi1[2], xi1[3]) > self.ir_lim * 1.05):
+            return False
+        # DC link, trapezoidal on the powers at both ends
+        dt = n * self.ts
+        p0 = (complex(xi0[12], xi0[13]) * complex(xi0[4], -xi0[5])).real - \
+            (complex(xi0[10], xi0[11]) * complex(xi0[2], -xi0[3])).real
+        p1 = (complex(xi1[12], xi1[13]) * complex(xi1[4], -xi1[5])).real - \
+            (complex(xi1[10], xi1[11]) * complex(xi1[2], -xi1[3])).real
+        energy = 0.5 * self.cdc * self.vdc ** 2 + 0.5 * (p0 + p1) * self.p.s_base_va * dt
+        self.vdc = math.sqrt(max(2 * energy / self.cdc, 0.0))
+        self._dc_pi(dt, integrate=True)
+        self._set_xi(xi1)
+        vt1 = abs(self._vt(key, xi1, vth))
+        self.lvrt.measure(self.t + dt, vt1, dt)
+        ir = math.hypot(xi1[2], xi1[3])
+        self.peak_converter_current_pu = max(self.peak_converter_current_pu, ir)
+        self.peak_rotor_current_pu = max(self.peak_rotor_current_pu, ir)
+        self.p_chop_w = 0.0
+        if self.vdc > self.vdc_trip:
+            self._trip(f"DC over-voltage {self.vdc:.0f} V")
+        return True
+
+    def _trip(self, reason: str):
+        self.tripped = True
+        self.trip_reason = f"{reason} at t = {self.t:.4f} s"
+        log.warning("grid interface tripped: %s", self.trip_reason)
+        self.x[:] = 0.0
+        self.wr[:] = 0.0
+        self.wc[:] = 0.0
+
+    def _detailed_steps(self, key: int, n: int, te: float):
+        ts = self.ts
+        p = self.p
+        kr, kf = self.rsc_gains, self.gsc_gains
+        wr_pu = key * self.bin
+        lm, lr, ls = p.lm, p.lr, p.ls
+        lf = self.lf
+        sbase = p.s_base_va
+        x = self.x
+        wr = complex(self.wr[0], self.wr[1])
+        wc = complex(self.wc[0], self.wc[1])
+        zr = complex(self.zr[0], self.zr[1])
+        zf = complex(self.zf[0], self.zf[1])
+        t = self.t
+        lv = self.lvrt
+        for _ in range(n):
+            vth = self.grid.source_dq(t)
+            s = self._sampled(key, self.crowbar)
+            u = np.array([vth[0], vth[1], wr.real, wr.imag, wc.real, wc.imag])
+            vtv = s.ct @ x + s.dt @ u
+            vt = complex(vtv[0], vtv[1])
+            vt_mag = abs(vt)
+            active = lv.measure(t, vt_mag, ts)
+            if active and self._lvrt_start_t is None:
+                self._lvrt_start_t = t
+            if not active:
+                self._lvrt_start_t = None
+            i_s = complex(x[0], x[1])
+            i_r = complex(x[2], x[3])
+            i_f = complex(x[4], x[5])
+            ir_mag = abs(i_r)
+            was_cb = self.crowbar
+            self.crowbar, self.chopper = lv.protection(t, ir_mag, self.vdc)
+            if active or self.crowbar or self.chopper:
+                self._last_event_t = t
+            self.peak_rotor_current_pu = max(self.peak_rotor_current_pu, ir_mag)
+            if not self.crowbar:
+                self.peak_converter_current_pu = max(self.peak_converter_current_pu, ir_mag)
+                if ir_mag > self.ir_trip:
+                    self.t = t
+                    self._trip(f"RSC over-current {ir_mag:.2f} pu")
+                    return
+            if self._lvrt_start_t is not None:
+                vcurve = curve_voltage(t - self._lvrt_start_t, self.lvrt_settings)
+                if lv.fast.value < vcurve - 0.05:
+                    self.t = t
+                    self._trip(f"under-voltage {lv.fast.value:.2f} pu below the ride-through curve")
+                    return
+            if was_cb and not self.crowbar:
+                zr = 0j
+            # references
+            self.wr[:] = (wr.real, wr.imag)
+            err_v = self.vdc_ref - self.vdc
+            p_pi = (self.dc_gains.kp * err_v + self.dc_int_w) / sbase
+            ir_ref, if_ref = self._refs(x, vt, te, active, p_pi)
+            # RSC
+            if self.crowbar:
+                wr_new = 0j
+                zr = 0j
+            else:
+                e_r = ir_ref - i_r
+                psi_r = lm * i_s + lr * i_r
+                v_cmd = kr.kp * e_r + kr.ki * zr + 1j * (1.0 - wr_pu) * psi_r
+                vmax = self._vr_max()
+                if abs(v_cmd) > vmax:
+                    v_cmd *= vmax / abs(v_cmd)
+                else:
+                    zr += ts * e_r
+                wr_new = v_cmd
+            # GSC
+            e_f = if_ref - i_f
+            v_cmd = vt - 1j * lf * i_f - kf.kp * e_f - kf.ki * zf
+            vmax = self._vc_max()
+            if abs(v_cmd) > vmax:
+                v_cmd *= vmax / abs(v_cmd)
+            else:
+                zf += ts * e_f
+            wc_new = v_cmd
+            # plant over [t, t + ts] with the applied voltages (crowbar: rotor shorted through R_cb)
+            if self.crowbar:
+                u[2] = u[3] = 0.0
+            x_new = s.phi @ x + s.gam @ u
+            # DC link (trapezoid on the currents, applied voltages constant over the sample)
+            ir1 = complex(x_new[2], x_new[3])
+            if1 = complex(x_new[4], x_new[5])
+            pr = 0.0 if self.crowbar else (wr * (0.5 * (i_r + ir1)).conjugate()).real
+            pg = (wc * (0.5 * (i_f + if1)).conjugate()).real
+            self.p_chop_w = conv.chopper_power_w(self.vdc, self.r_ch, self.chopper)
+            self.e_chop_j += self.p_chop_w * ts
+            energy = 0.5 * self.cdc * self.vdc ** 2 + ((pg - pr) * sbase - self.p_chop_w) * ts
+            self.vdc = math.sqrt(max(2 * energy / self.cdc, 0.0))
+            self.dc_int_w += self.dc_gains.ki * err_v * ts
+            x = x_new
+            wr, wc = wr_new, wc_new
+            t += ts
+            if self.vdc > self.vdc_trip:
+                self.x = x
+                self.t = t
+                self._trip(f"DC over-voltage {self.vdc:.0f} V")
+                return
+        self.x = x
+        self.wr[:] = (wr.real, wr.imag)
+        self.wc[:] = (wc.real, wc.imag)
+        self.zr[:] = (zr.real, zr.imag)
+        self.zf[:] = (zf.real, zf.imag)
+
+    # ------------------------------------------------------------------ outputs
+    def _outputs(self, omega_gen_rad_s: float, key: int) -> dict:
+        p = self.p
+        sb = p.s_base_va
+        x = self.x
+        i_s = complex(x[0], x[1])
+        i_r = complex(x[2], x[3])
+        i_f = complex(x[4], x[5])
+        vt = self._vt(key, crowbar=self.crowbar) if not self.tripped else 0j
+        vt_mag = abs(vt)
+        psi_s = p.ls * i_s + p.lm * i_r
+        te_gen = -(psi_s.conjugate() * i_s).imag
+        torque = te_gen * p.t_base_nm
+        s_s = -(vt * i_s.conjugate())
+        s_f = -(vt * i_f.conjugate())
+        vr = 0j if self.crowbar else complex(self.wr[0], self.wr[1])
+        p_rotor = -(vr * i_r.conjugate()).real
+        p_mech = torque * omega_gen_rad_s
+        p_extra = self.loss_fraction * max(p_mech, 0.0)
+        i_line = i_s + i_f
+        vhat = vt / vt_mag if vt_mag > 1e-3 else 1.0 + 0j
+        rel = i_line * vhat.conjugate()
+        return {
+            "torque_em_nm": torque,
+            "p_stator_w": s_s.real * sb, "q_stator_var": s_s.imag * sb,
+            "p_gsc_w": s_f.real * sb, "q_gsc_var": s_f.imag * sb,
+            "p_rotor_w": p_rotor * sb,
+            "p_grid_w": (s_s.real + s_f.real) * sb - p_extra, "q_grid_var": (s_s.imag + s_f.imag) * sb,
+            "p_mech_w": p_mech, "p_loss_extra_w": p_extra, "p_chopper_w": self.p_chop_w,
+            "v_grid_pu": vt_mag, "v_rms_pu": self.lvrt.rms.value, "v_source_pu": self.grid.magnitude_pu(self.t),
+            "i_rotor_pu": abs(i_r), "i_rotor_a": abs(i_r) * p.i_base_rms / p.turns_ratio,
+            "i_stator_pu": abs(i_s), "i_q_pu": rel.imag, "i_d_pu": -rel.real,
+            "v_dc_v": self.vdc, "crowbar_on": self.crowbar, "chopper_on": self.chopper,
+            "lvrt_active": self.lvrt.active, "tripped": self.tripped, "mode": self.mode,
+            "slip": 1.0 - p.omega_r_pu(omega_gen_rad_s), "t_s": self.t,
+        }

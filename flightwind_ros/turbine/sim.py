@@ -1,0 +1,451 @@
+"""Closed-loop turbine batch runner (no ROS): wind → rotor aero → drivetrain/tower/pitch ↔ controller ↔ generator.
+
+One fixed step ``dt_s`` (the controller sample time, 10 ms by default) per loop, inputs held
+over the step (the same sampled-data picture as a real controller):
+
+1. hub wind V(t); the rotor sees V − ẋ_tower (aerodynamic damping, switchable);
+2. aerodynamic torque and thrust from the rotor model at (V_rel, Ω_rotor, mean pitch): the
+   aero engineer's quasi-steady ``AeroTable`` (BEM CP/CT/CQ table) or the unsteady model;
+3. the controller samples the generator speed and blade pitch → torque and pitch commands;
+4. the generator: ideal (air-gap torque = command, P_elec = η_gen T ω) or the electrical
+   engineer's averaged ``GridInterface`` (DFIG + converter + grid, its own sub-steps);
+5. drivetrain, tower and pitch actuators advance ``dt_s`` (RK4 each).
+
+:func:`steady_operating_point` solves the algebraic equilibrium of the same model (torque
+balance in regions 1–2½, rated power at the pitch set point in region 3); runs start there
+(optionally perturbed) and the power-curve sweep checks that the closed loop settles there.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flightwind_ros.analysis import turbine_metrics as tm
+from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.turbine.controller import TurbineController
+from flightwind_ros.turbine.drivetrain import TwoMassDrivetrain
+from flightwind_ros.turbine.pitch_actuator import PitchActuator
+from flightwind_ros.turbine.tower import TowerForeAft
+
+log = logging.getLogger("flightwind.turbine")
+
+CHANNELS = ("t_s", "wind_m_s", "rotor_speed_rad_s", "gen_speed_rad_s", "pitch_rad", "pitch_command_rad",
+            "gen_torque_nm", "torque_command_nm", "aero_torque_nm", "shaft_torque_nm", "thrust_n",
+            "power_aero_w", "power_elec_w", "tower_top_m", "tower_base_moment_nm", "region")
+GRID_CHANNELS = ("v_grid_pu", "v_rms_pu", "p_grid_w", "q_grid_var", "i_rotor_pu", "i_q_pu", "v_dc_v",
+                 "crowbar_on", "chopper_on", "lvrt_active", "tripped")
+
+
+@dataclass
+class OperatingPoint:
+    """Algebraic steady state of the closed loop at one wind speed (LSS rotor speed, collective pitch)."""
+
+    wind_m_s: float
+    omega_rotor_rad_s: float
+    pitch_rad: float
+    gen_torque_nm: float
+    aero_torque_nm: float
+    thrust_n: float
+    region: float
+
+
+def steady_operating_point(aero, params, wind_m_s: float) -> OperatingPoint:
+    """Equilibrium of aero torque and the generator-torque law (or rated power at the pitch set point).
+
+    ``aero.torque_thrust(V, Ω, θ)`` is the rotor model. Friction (Coulomb) and gearbox efficiency
+    are included, so this is the state the time simulation must settle on.
+    """
+    from scipy.optimize import brentq
+
+    from flightwind_ros.turbine.torque_control import GeneratorTorqueController
+
+    n = params["drivetrain.gearbox_ratio"]
+    eta = params["drivetrain.gearbox_efficiency"]
+    t_c = params["drivetrain.coulomb_torque_nm"]
+    law = GeneratorTorqueController.from_params(params)
+    w_ref = params["controller.pitch.ref_gen_speed_rad_s"] / n
+    p_rated = params["controller.torque.rated_power_mech_w"]
+    v = float(wind_m_s)
+
+    def balance(w):
+        q, _ = aero.torque_thrust(v, w, 0.0)
+        return q - t_c - n * law.steady_torque(n * w, 0.0) / eta
+
+    if balance(w_ref) > 0.0:
+        # region 3: rated speed, pitch such that the shaft power is rated
+        def g(th):
+            q, _ = aero.torque_thrust(v, w_ref, th)
+            return (q - t_c) * eta * w_ref - p_rated
+
+        hi = math.radians(min(params["controller.pitch.max_deg"], 35.0))
+        if g(hi) > 0:
+            raise SimulationError(f"steady state at {v} m/s: even {math.degrees(hi):.0f}° pitch gives more than "
+                                  "rated power")
+        th = brentq(g, 0.0, hi, xtol=1e-7)
+        q, thrust = aero.torque_thrust(v, w_ref, th)
+        return OperatingPoint(v, w_ref, th, p_rated / (n * w_ref), q, thrust, 3.0)
+    w_lo = 0.5 * params["controller.torque.cut_in_gen_speed_rad_s"] / n
+    if balance(w_lo) <= 0.0:
+        q, thrust = aero.torque_thrust(v, w_lo, 0.0)
+        return OperatingPoint(v, w_lo, 0.0, 0.0, q, thrust, 1.0)
+    w = brentq(balance, w_lo, w_ref, xtol=1e-9)
+    tq = law.steady_torque(n * w, 0.0)
+    q, thrust = aero.torque_thrust(v, w, 0.0)
+    return OperatingPoint(v, w, 0.0, tq, q, thrust, law.region)
+
+
+class IdealGenerator:
+    """Torque-following generator: air-gap torque = command; P_elec = η_gen · T · ω_gen."""
+
+    def __init__(self, efficiency: float):
+        self.eta = efficiency
+
+    def reset(self, omega_gen_rad_s: float, torque_ref_nm: float) -> None:
+        pass
+
+    def step(self, dt_s: float, omega_gen_rad_s: float, torque_ref_nm: float, t_s: float):
+        return torque_ref_nm, self.eta * torque_ref_nm * omega_gen_rad_s, None
+
+
+class GridGenerator:
+    """Adapter over the electrical engineer's ``GridInterface`` (DFIG + converter + grid, averaged).
+
+    Its ``step`` returns a dict; ``torque_em_nm`` (HSS, generating positive) drives the drivetrain
+    and ``p_grid_w`` is the electrical power delivered to the grid.
+    """
+
+    def __init__(self, grid):
+        self.grid = grid
+        self.last = None
+
+    def reset(self, omega_gen_rad_s: float, torque_ref_nm: float) -> None:
+        self.last = self.grid.reset(omega_gen_rad_s, torque_ref_nm)
+
+    def step(self, dt_s: float, omega_gen_rad_s: float, torque_ref_nm: float, t_s: float):
+        out = self.grid.step(dt_s, omega_gen_rad_s, torque_ref_nm, t_s)
+        self.last = out
+        return out["torque_em_nm"], out["p_grid_w"], out
+
+
+class TurbineSimulation:
+    """The closed loop; build with :meth:`from_params`, then :meth:`initialise` and :meth:`run`."""
+
+    def __init__(self, params, aero, wind, generator=None, dt_s: float | None = None, controller=None,
+                 unsteady=None, record_every: int = 1, rotor_radius_m: float = 63.0, air_density: float = 1.225):
+        self.params = params
+        self.aero = aero
+        self.unsteady = unsteady
+        self.wind = wind
+        self.dt_s = float(dt_s or params["controller.dt_s"])
+        if abs(self.dt_s - params["controller.dt_s"]) > 1e-12:
+            raise SimulationError(f"sim dt {self.dt_s} s must equal the controller sample time "
+                                  f"{params['controller.dt_s']} s")
+        self.drivetrain = TwoMassDrivetrain.from_params(params)
+        self.tower = TowerForeAft.from_params(params)
+        self.actuator = PitchActuator.from_params(params)
+        self.controller = controller or TurbineController.from_params(params)
+        self.generator = generator or IdealGenerator(params["drivetrain.generator_efficiency"])
+        self.record_every = max(1, int(record_every))
+        self.rotor_radius_m = rotor_radius_m
+        self.air_density = air_density
+        self.t_s = 0.0
+        self.wall_s = 0.0
+        self.dip_start_s = None
+
+    def initialise(self, op: OperatingPoint | None = None, speed_factor: float = 1.0,
+                   pitch_offset_rad: float = 0.0) -> OperatingPoint:
+        """Start at the steady state of the wind's mean speed (or ``op``), optionally perturbed."""
+        if op is None:
+            op = steady_operating_point(self.aero, self.params, self.wind.mean_speed())
+        n = self.params["drivetrain.gearbox_ratio"]
+        w = op.omega_rotor_rad_s * speed_factor
+        th = max(op.pitch_rad + pitch_offset_rad, 0.0)
+        self.drivetrain.reset(w, op.gen_torque_nm * n / self.params["drivetrain.gearbox_efficiency"])
+        self.tower.reset(op.thrust_n)
+        self.actuator.reset(th)
+        self.controller.reset(n * w, op.gen_torque_nm, th, op.wind_m_s)
+        self.generator.reset(n * w, op.gen_torque_nm)
+        if self.unsteady is not None and hasattr(self.unsteady, "reset"):
+            self.unsteady.reset(op.wind_m_s, w, th)
+        self.t_s = 0.0
+        return op
+
+    def run(self, duration_s: float, progress=None) -> dict:
+        """Simulate ``duration_s`` from the current state; returns the recorded channels as arrays."""
+        dt = self.dt_s
+        nsteps = int(round(duration_s / dt))
+        nrec = nsteps // self.record_every + 1
+        rec = {k: np.empty(nrec) for k in CHANNELS}
+        grid_rec = {}
+        dtrain, tower, act, ctrl, gen = self.drivetrain, self.tower, self.actuator, self.controller, self.generator
+        wind_speed = self.wind.speed
+        aero_tt = self.aero.torque_thrust
+        unsteady = self.unsteady
+        st = dtrain.state
+        t0 = self.t_s
+        ir = 0
+        wall0 = time.perf_counter()
+        next_report = wall0 + 5.0
+        for k in range(nsteps + 1):
+            t = t0 + k * dt
+            v = wind_speed(t)
+            v_rel = tower.relative_wind(v)
+            w_r = st.omega_rotor_rad_s
+            pitch = act.mean_pitch_rad
+            if unsteady is not None:
+                q_aero, thrust = unsteady.step(dt, v_rel, w_r, pitch)
+            else:
+                q_aero, thrust = aero_tt(v_rel, w_r, pitch)
+            w_g = st.omega_gen_rad_s
+            out = ctrl.step(w_g, pitch, v)
+            t_gen, p_elec, gout = gen.step(dt, w_g, out.torque_command_nm, t)
+            if k % self.record_every == 0:
+                rec["t_s"][ir] = t
+                rec["wind_m_s"][ir] = v
+                rec["rotor_speed_rad_s"][ir] = w_r
+                rec["gen_speed_rad_s"][ir] = w_g
+                rec["pitch_rad"][ir] = pitch
+                rec["pitch_command_rad"][ir] = out.pitch_command_rad
+                rec["gen_torque_nm"][ir] = t_gen
+                rec["torque_command_nm"][ir] = out.torque_command_nm
+                rec["aero_torque_nm"][ir] = q_aero
+                rec["shaft_torque_nm"][ir] = dtrain.shaft_torque_nm
+                rec["thrust_n"][ir] = thrust
+                rec["power_aero_w"][ir] = q_aero * w_r
+                rec["power_elec_w"][ir] = p_elec
+                rec["tower_top_m"][ir] = tower.x_m
+                rec["tower_base_moment_nm"][ir] = tower.base_moment_nm()
+                rec["region"][ir] = out.region
+                if gout is not None:
+                    for name in GRID_CHANNELS:
+                        val = gout.get(name)
+                        if val is not None:
+                            grid_rec.setdefault(name, np.full(nrec, np.nan))[ir] = float(val)
+                ir += 1
+            if k == nsteps:
+                break
+            dtrain.step(dt, q_aero, t_gen, t)
+            tower.step(dt, thrust, t)
+            act.step(dt, out.pitch_command_rad)
+            if progress is not None and (k & 1023) == 0 and time.perf_counter() > next_report:
+                next_report = time.perf_counter() + 5.0
+                progress(t - t0, duration_s)
+        self.wall_s = time.perf_counter() - wall0
+        self.t_s = t0 + nsteps * dt
+        rec = {k: v[:ir] for k, v in rec.items()}
+        rec.update({k: v[:ir] for k, v in grid_rec.items()})
+        return rec
+
+    def metrics(self, series: dict, simulated_s: float) -> dict:
+        """Run metrics (:func:`~flightwind_ros.analysis.turbine_metrics.turbine_run_metrics`) plus RTF."""
+        dt_rec = self.dt_s * self.record_every
+        m = tm.turbine_run_metrics(series, self.rotor_radius_m, self.air_density, dt_rec)
+        m["real_time_factor"] = tm.real_time_factor(simulated_s, self.wall_s)
+        m["wall_s"] = self.wall_s
+        grid = getattr(self.generator, "grid", None)
+        if grid is not None and "v_rms_pu" in series:
+            m["electrical"] = {"v_grid_min_pu": float(np.min(series["v_grid_pu"])),
+                               "i_rotor_max_pu": float(np.max(series["i_rotor_pu"])),
+                               "rotor_current_limit_pu": grid.ir_lim,
+                               "tripped": bool(np.any(series["tripped"] > 0.5)),
+                               "crowbar_fired": bool(np.any(series["crowbar_on"] > 0.5))}
+            if self.dip_start_s is not None:
+                from flightwind_ros.turbine.lvrt import judge_ride_through
+
+                verdict = judge_ride_through(series["t_s"], series["v_rms_pu"], series["tripped"] > 0.5,
+                                             series["i_q_pu"], self.dip_start_s, grid.lvrt_settings)
+                verdict["rotor_current_within_limit"] = m["electrical"]["i_rotor_max_pu"] <= grid.ir_trip
+                verdict["ride_through"] = bool(verdict["curve_compliant"] and not m["electrical"]["tripped"])
+                m["lvrt"] = verdict
+        return m
+
+
+def write_outputs(out_dir, series: dict, metrics: dict, fmt: str = "npz") -> dict:
+    """Write ``timeseries.npz`` (or ``.csv``) and ``metrics.json`` to ``out_dir``; returns the paths."""
+    from flightwind_ros.cli import to_json
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"metrics": str(out / "metrics.json")}
+    if series:
+        if fmt == "csv":
+            p = out / "timeseries.csv"
+            keys = list(series)
+            with open(p, "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh)
+                w.writerow(keys)
+                for row in zip(*(series[k] for k in keys)):
+                    w.writerow([f"{x:.9g}" for x in row])
+        else:
+            p = out / "timeseries.npz"
+            np.savez_compressed(p, **series)
+        paths["timeseries"] = str(p)
+    (out / "metrics.json").write_text(to_json(metrics, indent=2) + "\n", encoding="utf-8")
+    return paths
+
+
+def power_curve(params, aero, winds_m_s, settle_s: float = 150.0, average_s: float = 20.0,
+                speed_factor: float = 0.95, pitch_offset_deg: float = -2.0, progress=None,
+                rotor_radius_m: float = 63.0, air_density: float = 1.225, generator_factory=None) -> tuple[list, dict]:
+    """Closed-loop steady points: start each wind speed off its equilibrium, settle, average.
+
+    Every run starts at ``speed_factor`` x the equilibrium rotor speed and the equilibrium pitch
+    + ``pitch_offset_deg`` (clipped at 0), so the closed loop must find the operating point
+    itself. Returns (rows, per-wind algebraic equilibria).
+    """
+    from flightwind_ros.wind.deterministic import SteadyWind
+
+    rows, equilibria = [], {}
+    for i, v in enumerate(winds_m_s):
+        v = float(v)
+        gen = generator_factory() if generator_factory else None
+        sim = TurbineSimulation(params, aero, SteadyWind(v), generator=gen, rotor_radius_m=rotor_radius_m,
+                                air_density=air_density)
+        op = sim.initialise(speed_factor=speed_factor, pitch_offset_rad=math.radians(pitch_offset_deg))
+        s = sim.run(settle_s + average_s)
+        t = s["t_s"]
+        sel = t >= t[-1] - average_s
+        w = s["rotor_speed_rad_s"][sel]
+        row = {"wind_m_s": v,
+               "rotor_rpm": float(np.mean(w)) * 30.0 / math.pi,
+               "pitch_deg": math.degrees(float(np.mean(s["pitch_rad"][sel]))),
+               "power_elec_w": float(np.mean(s["power_elec_w"][sel])),
+               "power_aero_w": float(np.mean(s["power_aero_w"][sel])),
+               "thrust_n": float(np.mean(s["thrust_n"][sel])),
+               "gen_torque_nm": float(np.mean(s["gen_torque_nm"][sel])),
+               "cp": float(np.mean(s["power_aero_w"][sel])) / (0.5 * air_density * math.pi * rotor_radius_m ** 2 * v ** 3),
+               "rotor_rpm_std": float(np.std(w)) * 30.0 / math.pi,
+               "real_time_factor": tm.real_time_factor(settle_s + average_s, sim.wall_s)}
+        rows.append(row)
+        equilibria[v] = {"rotor_rpm": op.omega_rotor_rad_s * 30 / math.pi, "pitch_deg": math.degrees(op.pitch_rad),
+                         "region": op.region}
+        if progress:
+            progress(i + 1, len(winds_m_s), row)
+    return rows, equilibria
+
+
+# --------------------------------------------------------------------------- scenario level
+_ROTOR_CACHE: dict = {}
+
+
+def load_rotor(params):
+    """(BEM rotor, its cached AeroTable) for the turbine's ``rotor_file`` (cached per process)."""
+    from flightwind_ros.turbine.bem import BladeElementMomentum
+
+    path = params.linked_file("rotor_file")
+    key = str(path)
+    if key not in _ROTOR_CACHE:
+        rotor = BladeElementMomentum.from_config(path if path.exists() else None)
+        _ROTOR_CACHE[key] = (rotor, rotor.aero_table())
+    return _ROTOR_CACHE[key]
+
+
+def aero_power_function(table):
+    """P(V, Ω, θ) = Q·Ω from an aero table (for gain design and MPPT tables)."""
+    def p(v, w, th):
+        return table.torque_thrust(v, w, th)[0] * w
+    return p
+
+
+def build_controller(params, table, rotor_radius_m: float):
+    """Controller with the gains and torque table the parameter file asks for; returns (controller, info)."""
+    from flightwind_ros.turbine.pitch_control import design_pitch_gains
+    from flightwind_ros.turbine.torque_control import optimal_speed_table
+
+    info = {}
+    gains = design_pitch_gains(params, aero_power_function(table))
+    info["pitch_gains"] = {"design": gains.design, "kp_s": gains.kp_s, "ki": gains.ki, "kk_deg": gains.kk_deg}
+    mppt = None
+    if params["controller.torque.mode"] == "mppt_table":
+        n = params["drivetrain.gearbox_ratio"]
+        mppt = optimal_speed_table(aero_power_function(table), np.arange(2.0, 14.01, 0.5),
+                                   params["controller.torque.cut_in_gen_speed_rad_s"] / n,
+                                   params["controller.torque.rated_gen_speed_rad_s"] / n, rotor_radius_m,
+                                   table.rho)
+        info["mppt_table"] = {"wind_m_s": mppt.wind_m_s, "omega_rotor_rad_s": mppt.omega_rotor_rad_s,
+                              "cp": mppt.cp, "tsr": mppt.tsr}
+    return TurbineController.from_params(params, gains, mppt), info
+
+
+def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "npz", progress=None) -> dict:
+    """Run a :class:`~flightwind_ros.turbine.scenario.TurbineScenario`; returns the metrics dict.
+
+    Writes ``timeseries.npz``/``.csv`` and ``metrics.json`` to ``out_dir`` when given.
+    """
+    from flightwind_ros.turbine.scenario import make_wind
+    from flightwind_ros.turbine.turbine_params import load_turbine_params
+
+    s = sc.scenario
+    overrides = {}
+    if s["pitch_gain_design"]:
+        overrides["controller.pitch.gain_design"] = s["pitch_gain_design"]
+    if s["torque_mode"]:
+        overrides["controller.torque.mode"] = s["torque_mode"]
+    params = load_turbine_params(sc.turbine_file, overrides)
+    rotor, table = load_rotor(params)
+    radius, rho = rotor.radius_m, rotor.rho
+
+    def generator_factory():
+        if s["electrical"] == "ideal":
+            return None
+        from flightwind_ros.turbine.grid_interface import GridInterface
+
+        g = sc.grid
+        efile = sc.resolve(g["electrical_file"]) if g["electrical_file"] else params.linked_file("electrical_file")
+        ov = {}
+        if g["dip_enabled"]:
+            ov = {"grid.dip.enabled": True, "grid.dip.start_s": g["dip_start_s"],
+                  "grid.dip.residual_pu": g["dip_retained_pu"], "grid.dip.duration_s": g["dip_duration_s"],
+                  "grid.dip.recovery_s": g["dip_recovery_s"]}
+        return GridGenerator(GridInterface.from_config(efile if efile.exists() else None, ov))
+
+    meta = {"scenario": s["name"], "kind": s["kind"], "source": str(sc.source) if sc.source else None,
+            "turbine_file": str(sc.turbine_file), "electrical": s["electrical"], "aero_model": s["aero_model"]}
+    if s["kind"] == "power_curve":
+        pc = sc.power_curve
+        winds = pc["winds_m_s"]
+        if len(winds) == 2 and winds[1] - winds[0] > 2:
+            winds = list(np.arange(winds[0], winds[1] + 1e-9, 1.0))
+        wall0 = time.perf_counter()
+        rows, eq = power_curve(params, table, winds, pc["settle_s"], pc["average_s"], pc["speed_factor"],
+                               pc["pitch_offset_deg"], progress=progress, rotor_radius_m=radius, air_density=rho,
+                               generator_factory=generator_factory)
+        wall = time.perf_counter() - wall0
+        sim_s = len(winds) * (pc["settle_s"] + pc["average_s"])
+        metrics = dict(meta, power_curve=rows, equilibria=[dict(wind_m_s=k, **v) for k, v in eq.items()],
+                       real_time_factor=tm.real_time_factor(sim_s, wall), wall_s=wall, simulated_s=sim_s)
+        if out_dir:
+            metrics["outputs"] = write_outputs(out_dir, {}, metrics, fmt)
+        return metrics
+    dur = duration_s or s["duration_s"]
+    wind = make_wind(sc, dur)
+    controller, info = build_controller(params, table, radius)
+    unsteady = None
+    if s["aero_model"] == "unsteady":
+        from flightwind_ros.turbine.unsteady import UnsteadyRotorAero
+
+        unsteady = UnsteadyRotorAero(rotor)
+    sim = TurbineSimulation(params, table, wind, generator=generator_factory(), controller=controller,
+                            unsteady=unsteady, record_every=s["record_every"], rotor_radius_m=radius,
+                            air_density=rho)
+    if sc.grid["dip_enabled"]:
+        sim.dip_start_s = sc.grid["dip_start_s"]
+    op = sim.initialise(speed_factor=s["initial_speed_factor"],
+                        pitch_offset_rad=math.radians(s["initial_pitch_offset_deg"]))
+    series = sim.run(dur, progress=progress)
+    metrics = dict(meta, **sim.metrics(series, dur))
+    metrics["initial_operating_point"] = {"wind_m_s": op.wind_m_s, "rotor_rpm": op.omega_rotor_rad_s * 30 / math.pi,
+                                          "pitch_deg": math.degrees(op.pitch_rad), "region": op.region}
+    metrics.update(info)
+    metrics.pop("mppt_table", None)
+    if out_dir:
+        metrics["outputs"] = write_outputs(out_dir, series, metrics, fmt)
+    metrics["_series"] = series
+    return metrics
