@@ -101,3 +101,23 @@ def write_full_bag(path, quad=True, turbine=True, grid=True, drop_topics=()):
 
 
 __all__ = ["quad_run", "turbine_run", "grid_run", "write_full_bag", "write_series_bag", "RUN_INFO"]
+
+
+_FULL = {}
+
+
+def full_analysis():
+    """(bag, out_dir, metrics) of the full synthetic bag, analyzed once per test session (shared by modules)."""
+    if not _FULL:
+        import atexit
+        import shutil
+        import tempfile
+        from pathlib import Path
+
+        from flightwind_ros.analysis.analyze import analyze_bag
+
+        d = Path(tempfile.mkdtemp(prefix="fw_analysis_"))
+        atexit.register(shutil.rmtree, d, True)
+        bag = write_full_bag(d / "bag")
+        _FULL["v"] = (bag, d / "out", analyze_bag(bag, d / "out", progress=False))
+    return _FULL["v"]

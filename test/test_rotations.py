@@ -35,7 +35,7 @@ def test_matrix_roundtrip_all_branches():
     cases = [r.from_axis_angle(a, math.pi - 1e-3) for a in np.eye(3)] + [_rand_q(rng) for _ in range(30)]
     for q in cases:
         q2 = r.from_matrix(r.to_matrix(q))
-        assert r.angle_between(q, q2) < 1e-7  # acos near 1 resolves ~1e-8 rad
+        assert r.angle_between(q, q2) < 1e-12
 
 
 def test_yaw_90_maps_body_x_to_north():
@@ -52,4 +52,4 @@ def test_euler_roundtrip(rpy):
 
 def test_exp_body_is_exact_rotation():
     q = r.exp_body(r.IDENTITY, [0.0, 1.0, 0.0], math.pi)
-    assert r.angle_between(q, r.from_axis_angle([0, 1, 0], math.pi)) < 1e-7
+    assert r.angle_between(q, r.from_axis_angle([0, 1, 0], math.pi)) < 1e-12

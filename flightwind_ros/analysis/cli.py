@@ -27,7 +27,7 @@ def _summary_text(r: dict) -> str:
         val = c["value"]
         vs = f"{val:.4g}" if isinstance(val, (int, float)) and val is not None else str(val)
         lines.append(f"  [{verdict}] {c['name']}: {vs} {c['unit']} (limit {c['limit']}) - {c['reason']}")
-    q = r.get("quad", {}).get("tracking", {})
+    q = r.get("quad", {})
     if "tracking_rms_m" in q:
         lines.append("  quad tracking RMS [m]: " + ", ".join(f"{a}={v:.4f}" for a, v in q["tracking_rms_m"].items()))
     t = r.get("turbine", {})

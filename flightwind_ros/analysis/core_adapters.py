@@ -62,19 +62,92 @@ def turbine(sig: dict, params: dict) -> dict:
     return m
 
 
-def quad(sig: dict) -> dict | None:
-    """The quadrotor engineer's metrics on the bag's quadrotor signals (None if not applicable)."""
+def quad_log_columns(sig: dict) -> dict:
+    """The bag's quadrotor signals as the batch runner's log columns (``quad.sim.LOG_COLUMNS``) on the
+    odometry stamps; columns of topics the bag lacks are NaN."""
+    t = sig["t"]
+    n = t.size
+    nan = np.full(n, np.nan)
+    q = sig["quat_xyzw"]
+    d = {"t_s": t, "x_m": sig["pos"][:, 0], "y_m": sig["pos"][:, 1], "z_m": sig["pos"][:, 2],
+         "vx_m_s": sig["vel_world"][:, 0], "vy_m_s": sig["vel_world"][:, 1], "vz_m_s": sig["vel_world"][:, 2],
+         "qw": q[:, 3], "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2],
+         "wx_rad_s": sig["omega_body"][:, 0], "wy_rad_s": sig["omega_body"][:, 1], "wz_rad_s": sig["omega_body"][:, 2]}
+    for i, a in enumerate("xyz"):
+        d[f"ref_{a}_m"] = sig["ref_pos"][:, i] if "ref_pos" in sig else nan
+        d[f"ref_v{a}_m_s"] = sig["ref_vel"][:, i] if "ref_pos" in sig else nan
+    d["ref_yaw_rad"] = sig.get("ref_yaw", nan)
+    e = sig.get("est")
+    for i, a in enumerate("xyz"):
+        d[f"est_{a}_m"] = hold(e["t"], e["pos"][:, i], t) if e else nan
+        d[f"est_v{a}_m_s"] = hold(e["t"], e["vel_world"][:, i], t) if e else nan
+    for j, a in zip((3, 0, 1, 2), ("w", "x", "y", "z")):
+        d[f"est_q{a}"] = hold(e["t"], e["quat_xyzw"][:, j], t) if e else nan
+    mt = sig.get("motor")
+    for i in range(4):
+        d[f"u{i + 1}"] = hold(mt["t"], mt["throttle"][:, i], t) if mt else nan
+    rs = sig.get("rotor")
+    for i in range(4):
+        d[f"rotor{i + 1}_rad_s"] = hold(rs["t"], rs["omega"][:, i], t) if rs else nan
+    d["thrust_cmd_n"] = nan
+    b = sig.get("battery")
+    d["battery_v"] = hold(b["t"], b["voltage"], t) if b else nan
+    d["battery_a"] = hold(b["t"], b["current"], t) if b else nan
+    d["battery_soc"] = hold(b["t"], b["percentage"], t) if b else nan
+    w = sig.get("wind")
+    for i, a in enumerate("xyz"):
+        d[f"wind_{a}_m_s"] = hold(w["t"], w["v"][:, i], t) if w else nan
+    return d
+
+
+class _Step:
+    """The ideal set-point step that :func:`quad_metrics.compute_metrics` reads (``StepTrajectory`` attributes)."""
+
+    def __init__(self, t_step, start, end):
+        self.step_time_s, self.start_m, self.end_m = float(t_step), np.asarray(start), np.asarray(end)
+
+
+def detect_step(t, ref) -> _Step | None:
+    """A single set-point step in the reference (piecewise constant with one jump), else None."""
+    ok = np.isfinite(ref).all(axis=1)
+    if ok.sum() < 3:
+        return None
+    t, ref = t[ok], ref[ok]
+    jumps = np.flatnonzero(np.any(np.abs(np.diff(ref, axis=0)) > 1e-9, axis=1))
+    if jumps.size != 1:
+        return None
+    k = jumps[0] + 1
+    return _Step(t[k], ref[0], ref[-1])
+
+
+def quad(sig: dict, scenario: dict | None = None, onset_s: float | None = None) -> dict:
+    """:func:`quad_metrics.compute_metrics` on the bag's quadrotor signals.
+
+    ``scenario``: the run's scenario section (metrics_start_s, disturbance_time_s, pass limits);
+    ``onset_s``: disturbance onset to use when the scenario does not give one. Figures whose topics
+    are missing from the bag are dropped.
+    """
     from . import quad_metrics
 
-    fn = getattr(quad_metrics, "quad_run_metrics", None) or getattr(quad_metrics, "run_metrics", None)
-    if fn is None or "ref_pos" not in sig:
-        return None
-    return fn(quad_series(sig))
-
-
-def quad_series(sig: dict) -> dict:
-    """The bag's quadrotor signals with the batch runner's channel names."""
-    t, pos, ref = sig["t"], sig["pos"], sig["ref_pos"]
-    ok = np.isfinite(ref).all(axis=1)
-    return {"t_s": t[ok], "pos_m": pos[ok], "ref_pos_m": ref[ok], "euler_rad": sig["euler"][ok],
-            "vel_m_s": sig["vel_world"][ok], "omega_body_rad_s": sig["omega_body"][ok]}
+    data = quad_log_columns(sig)
+    sc = dict(scenario or {})
+    if onset_s is not None and float(sc.get("disturbance_time_s", -1.0)) < 0:
+        sc["disturbance_time_s"] = onset_s
+    has_ref = "ref_pos" in sig
+    if not has_ref:  # tracking needs the reference: fill it so the other figures compute, drop it after
+        for a in "xyz":
+            data[f"ref_{a}_m"] = np.zeros(sig["t"].size)
+        sc["disturbance_time_s"] = -1.0
+    traj = detect_step(sig["t"], sig["ref_pos"]) if has_ref else None
+    with np.errstate(invalid="ignore"):
+        m = quad_metrics.compute_metrics(data, sc, traj)
+    if not has_ref:
+        for k in ("tracking_rms_m", "tracking_max_m", "tracking_rms_3d_m", "tracking_max_3d_m", "mean_abs_z_error_m"):
+            m.pop(k, None)
+    if "est" not in sig:
+        m.pop("estimator_error", None)
+    if "battery" not in sig:
+        for k in ("min_battery_voltage_v", "energy_used_wh", "charge_used_ah", "final_soc", "mean_power_w"):
+            m.pop(k, None)
+    m["source"] = "quad_metrics.compute_metrics on the bag's signals"
+    return m

@@ -89,9 +89,9 @@ def criteria(m: dict) -> list[dict]:
                                   "no trip signal recorded: ride-through not verifiable", "",
                                   "GB/T 19963-2011 LVRT curve"))
         else:
-            rows.append(criterion("LVRT ride-through", lv.get("violations", 0), 0, lv["compliant"],
+            rows.append(criterion("LVRT ride-through (trips above the curve)", lv.get("violations", 0), 0, lv["compliant"],
                                   "stayed connected above the LVRT curve" if lv["compliant"]
-                                  else "tripped while the voltage was above the LVRT curve", "samples",
+                                  else "tripped while the voltage was above the LVRT curve", "trips",
                                   "GB/T 19963-2011 LVRT curve"))
         for i, d in enumerate(m["dips"]):
             rc = d.get("reactive_current")

@@ -111,7 +111,8 @@ def lvrt_timeline(t_s, v_pu, dips: list[Dip], tripped=None, curve=GB_T_19963_LVR
 
     0 = normal (no dip), 1 = inside a dip, voltage at/above the curve (must ride through),
     2 = inside a dip, voltage below the curve (trip permitted).
-    A violation is a trip (``tripped`` > 0.5) while the state is 1. ``tripped=None``: not recorded.
+    A violation is a trip onset (``tripped`` rising above 0.5) while the state is 1; ``tripped=None``:
+    not recorded, compliance then unknown (None).
     """
     t = np.asarray(t_s, float)
     v = np.asarray(v_pu, float)
@@ -125,12 +126,14 @@ def lvrt_timeline(t_s, v_pu, dips: list[Dip], tripped=None, curve=GB_T_19963_LVR
            "curve": [list(c) for c in curve]}
     if tripped is not None:
         tr = np.asarray(tripped, float) > 0.5
-        viol = tr & (state == 1)
+        # a trip is judged where it happens (its onset); staying disconnected afterwards is its consequence
+        onset = tr & ~np.concatenate(([False], tr[:-1]))
+        viol = onset & (state == 1)
+        out["trips"] = int(onset.sum())
         out["violations"] = int(viol.sum())
         out["first_violation_s"] = float(t[viol][0]) if viol.any() else None
         out["compliant"] = not bool(viol.any())
     else:
-        # without a trip signal: the turbine stayed connected iff it kept exporting through the dip
         out["compliant"] = None
     out["below_curve_s"] = float(np.sum(np.diff(t, append=t[-1])[state == 2])) if t.size else 0.0
     return out

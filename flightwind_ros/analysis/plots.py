@@ -89,7 +89,8 @@ def psd_plot(title: str, spectra: Sequence[tuple[str, np.ndarray, np.ndarray, st
                 continue
             m = f > 0
             ax.loglog(f[m], p[m], label=label, lw=1.0)
-        ax.set_ylabel(f"PSD [{unit}²/Hz]")
+        u = f"({unit})" if "/" in unit or "·" in unit else unit
+        ax.set_ylabel(f"PSD [{u}²/Hz]")
         ax.legend(loc="best")
     if peaks:
         for ax, unit in zip(axes, units):

@@ -69,7 +69,12 @@ def extract(bag: BagData) -> dict:
         te = est.time_s(t0)
         qe = [est.col(k) for k in ("qx", "qy", "qz", "qw")]
         sig["est"] = {"t": te, "pos": np.column_stack([est.col("px"), est.col("py"), est.col("pz")]),
-                      "euler": quat_to_euler(*qe)}
+                      "quat_xyzw": np.column_stack(qe), "euler": quat_to_euler(*qe),
+                      "vel_world": rotate_body_to_world(*qe, np.column_stack([est.col("vx"), est.col("vy"),
+                                                                              est.col("vz")]))}
+    rs = bag.get("/quad/rotor_state")
+    if rs is not None:
+        sig["rotor"] = {"t": rs.time_s(t0), "omega": np.column_stack([rs.col(f"rotor_{i}.velocity") for i in range(4)])}
     bat = bag.get("/quad/battery")
     if bat is not None:
         sig["battery"] = {"t": bat.time_s(t0), "voltage": bat.col("voltage"), "current": bat.col("current"),
@@ -83,78 +88,38 @@ def extract(bag: BagData) -> dict:
     return sig
 
 
-def _fallback_tracking(sig: dict) -> dict:
-    """Tracking figures when quad_metrics is not installed (per axis max/RMS, mean |z error|, tilt)."""
-    out = {}
-    if "ref_pos" in sig:
-        e = sig["pos"] - sig["ref_pos"]
-        ok = np.isfinite(e).all(axis=1)
-        e = e[ok]
-        out["tracking_rms_m"] = {a: float(np.sqrt(np.mean(e[:, i] ** 2))) for i, a in enumerate("xyz")}
-        out["tracking_max_m"] = {a: float(np.max(np.abs(e[:, i]))) for i, a in enumerate("xyz")}
-        out["mean_abs_z_error_m"] = float(np.mean(np.abs(e[:, 2])))
-    eul = sig["euler"]
-    tilt = np.degrees(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
-    out["max_tilt_deg"] = float(np.max(tilt))
-    # attitude oscillation: half peak-to-peak of roll about its 1 s moving mean
-    out["roll_oscillation_deg"] = _oscillation_deg(sig["t"], eul[:, 0])
-    out["pitch_oscillation_deg"] = _oscillation_deg(sig["t"], eul[:, 1])
-    out["source"] = "analysis fallback (quad_metrics not installed)"
-    return out
+def disturbance_onset(sig: dict, threshold_m_s: float = 0.1) -> float | None:
+    """Time of the first wind change above ``threshold_m_s`` from its initial value (the seed's wind step)."""
+    w = sig.get("wind")
+    if not w or w["t"].size < 2:
+        return None
+    dv = np.linalg.norm(w["v"] - w["v"][0], axis=1)
+    k = np.flatnonzero(dv > threshold_m_s)
+    return float(w["t"][k[0]]) if k.size else None
 
 
-def _oscillation_deg(t, angle_rad, window_s: float = 1.0) -> float:
-    """Half peak-to-peak (deg) of ``angle_rad`` after removing its ``window_s`` moving mean."""
-    if t.size < 3:
-        return float("nan")
-    dt = float(np.median(np.diff(t)))
-    n = max(1, int(round(window_s / dt)))
-    a = np.unwrap(angle_rad)
-    kernel = np.ones(n) / n
-    mean = np.convolve(a, kernel, mode="same")
-    half = n // 2
-    core = slice(half, a.size - half) if a.size > 2 * half + 1 else slice(None)
-    d = (a - mean)[core]
-    return float(np.degrees(0.5 * (d.max() - d.min()))) if d.size else float("nan")
+def scenario_section(run_info: dict) -> dict:
+    """The ``scenario`` section of the run's scenario (metrics_start_s, disturbance_time_s, pass limits)."""
+    sc = (run_info or {}).get("scenario")
+    if isinstance(sc, dict) and isinstance(sc.get("scenario"), dict):
+        return sc["scenario"]
+    return sc if isinstance(sc, dict) else {}
 
 
 def metrics(sig: dict, bag: BagData | None = None) -> dict:
-    """Quadrotor metrics (see module docstring)."""
+    """Quadrotor metrics: the batch runner's (:func:`quad_metrics.compute_metrics`, same keys as its
+    metrics.json) plus motor saturation time and wind statistics."""
+    from . import core_adapters
+
     if not sig:
         return {}
-    m: dict = {}
-    core = None
-    try:
-        from . import quad_metrics  # noqa: F401
-        from . import core_adapters
-
-        core = core_adapters.quad(sig)
-    except ImportError:
-        core = None
-    m["tracking"] = core if core is not None else _fallback_tracking(sig)
+    sc = scenario_section(bag.run_info if bag is not None else {})
+    onset = disturbance_onset(sig)
+    m = core_adapters.quad(sig, sc, onset)
+    m["disturbance_onset_source"] = ("scenario" if float(sc.get("disturbance_time_s", -1.0)) >= 0
+                                     else ("wind step in /quad/wind" if onset is not None else "none"))
     t = sig["t"]
     m["duration_s"] = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    if "est" in sig:
-        e = sig["est"]
-        truth = np.column_stack([interp(t, sig["pos"][:, i], e["t"]) for i in range(3)])
-        err = e["pos"] - truth
-        ok = np.isfinite(err).all(axis=1)
-        troll = interp(t, np.unwrap(sig["euler"][:, 0]), e["t"])
-        tpitch = interp(t, sig["euler"][:, 1], e["t"])
-        att = np.degrees(np.column_stack([np.unwrap(e["euler"][:, 0]) - troll, e["euler"][:, 1] - tpitch]))
-        oka = np.isfinite(att).all(axis=1)
-        m["estimator_error"] = {
-            "position_rms_m": {a: float(np.sqrt(np.mean(err[ok, i] ** 2))) for i, a in enumerate("xyz")},
-            "position_max_m": {a: float(np.max(np.abs(err[ok, i]))) for i, a in enumerate("xyz")} if ok.any() else {},
-            "roll_rms_deg": float(np.sqrt(np.mean(att[oka, 0] ** 2))) if oka.any() else float("nan"),
-            "pitch_rms_deg": float(np.sqrt(np.mean(att[oka, 1] ** 2))) if oka.any() else float("nan")}
-    if "battery" in sig:
-        b = sig["battery"]
-        m["battery"] = {"min_voltage_v": float(np.nanmin(b["voltage"])),
-                        "start_voltage_v": float(b["voltage"][0])}
-        if np.isfinite(b["current"]).any():
-            m["battery"]["energy_wh"] = float(np.trapezoid(np.nan_to_num(b["voltage"] * b["current"]), b["t"]) / 3600)
-            m["battery"]["max_current_a"] = float(np.nanmax(b["current"]))
     if "motor" in sig:
         mt = sig["motor"]
         thr = mt["throttle"]
@@ -170,29 +135,25 @@ def metrics(sig: dict, bag: BagData | None = None) -> dict:
 
 
 def criteria(m: dict) -> list[dict]:
-    """The seed's disturbance verdicts: z error > 0.3 m, roll oscillation > 5°."""
-    rows = []
-    tr = m.get("tracking", {})
-    verdicts = tr.get("verdicts")
-    if isinstance(verdicts, list) and verdicts:
-        return [criterion(v.get("name", "verdict"), v.get("value", float("nan")), v.get("limit", float("nan")),
-                          v.get("passed"), v.get("reason", ""), v.get("unit", ""), v.get("basis", "seed 000 §4.4"))
-                for v in verdicts]
-    zmax = tr.get("tracking_max_m", {}).get("z")
-    if zmax is not None:
-        ok = zmax <= Z_ERROR_LIMIT_M
-        rows.append(criterion("altitude error (max |z error|)", zmax, Z_ERROR_LIMIT_M, ok,
-                              "altitude held" if ok else "altitude-loop gain too low", "m",
-                              "seed 000 §4.4: z error > 0.3 m means altitude gain too low"))
-    osc = tr.get("roll_oscillation_deg", tr.get("attitude_oscillation_deg"))
-    if isinstance(osc, dict):
-        osc = osc.get("roll", max(osc.values()) if osc else None)
-    if osc is not None and np.isfinite(osc):
-        ok = osc <= ROLL_OSC_LIMIT_DEG
-        rows.append(criterion("roll oscillation", osc, ROLL_OSC_LIMIT_DEG, ok,
-                              "attitude loop damped" if ok else "attitude-loop bandwidth too low", "deg",
-                              "seed 000 §4.4: roll oscillation > 5° means attitude bandwidth too low"))
-    return rows
+    """The seed's disturbance verdicts (z error > 0.3 m: altitude gain too low; roll oscillation > 5°:
+    attitude bandwidth too low), judged after the disturbance onset; n/a without a disturbance."""
+    d = m.get("disturbance")
+    basis_z = "seed 000 §4.4: z error > 0.3 m means altitude gain too low"
+    basis_r = "seed 000 §4.4: roll oscillation > 5° means attitude bandwidth too low"
+    if not d or "z_error_max_m" not in d:
+        rows = []
+        if "tracking_max_m" in m:
+            rows.append(criterion("altitude error after the disturbance", m["tracking_max_m"]["z"], Z_ERROR_LIMIT_M,
+                                  None, "no wind disturbance in this run: criterion not applicable", "m", basis_z))
+        return rows
+    zl, rl = d.get("z_limit_m", Z_ERROR_LIMIT_M), d.get("roll_limit_deg", ROLL_OSC_LIMIT_DEG)
+    okz = d["z_error_max_m"] < zl
+    okr = d["roll_oscillation_deg"] < rl
+    on = f" (after the onset at {d['onset_s']:.2f} s)"
+    return [criterion("altitude error (max |z error|)", d["z_error_max_m"], zl, okz,
+                      ("altitude held" if okz else "altitude-loop gain too low"), "m", basis_z + on),
+            criterion("roll oscillation", d["roll_oscillation_deg"], rl, okr,
+                      ("attitude loop damped" if okr else "attitude-loop bandwidth too low"), "deg", basis_r + on)]
 
 
 def figures(sig: dict, m: dict, out_dir: Path) -> list[tuple[str, Path]]:

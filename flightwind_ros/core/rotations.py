@@ -131,8 +131,8 @@ def yaw_of(q) -> float:
 
 def angle_between(p, q) -> float:
     """Rotation angle (rad, in [0, π]) taking ``p`` to ``q``."""
-    d = abs(float(np.dot(p, q)))
-    return 2.0 * math.acos(min(1.0, d))
+    d = mul(conj(p), q)
+    return 2.0 * math.atan2(math.sqrt(d[1] * d[1] + d[2] * d[2] + d[3] * d[3]), abs(d[0]))
 
 
 def derivative(q, omega_body) -> np.ndarray:

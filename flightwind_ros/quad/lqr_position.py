@@ -118,21 +118,20 @@ def quat_from_z_yaw(zx: float, zy: float, zz: float, yaw: float) -> tuple:
         yx, yy, yz, n = -cy, cx, 0.0, 1.0
     yx, yy, yz = yx / n, yy / n, yz / n
     xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
-    # rotation matrix [x y z] columns -> quaternion (Shepperd)
-    m00, m11, m22 = xx, yy, zz
-    tr = m00 + m11 + m22
+    # rotation matrix with columns x, y, z (m[r][c]: m00 = xx, m10 = xy, m01 = yx, ...) -> quaternion (Shepperd)
+    tr = xx + yy + zz
     if tr > 0:
         s = 2.0 * math.sqrt(1.0 + tr)
-        q = (0.25 * s, (zy - yz) / s, (xz - zx) / s, (yx - xy) / s)
-    elif m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = ((zy - yz) / s, 0.25 * s, (yx + xy) / s, (xz + zx) / s)
-    elif m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q = ((xz - zx) / s, (yx + xy) / s, 0.25 * s, (zy + yz) / s)
+        q = (0.25 * s, (yz - zy) / s, (zx - xz) / s, (xy - yx) / s)
+    elif xx > yy and xx > zz:
+        s = 2.0 * math.sqrt(1.0 + xx - yy - zz)
+        q = ((yz - zy) / s, 0.25 * s, (yx + xy) / s, (zx + xz) / s)
+    elif yy > zz:
+        s = 2.0 * math.sqrt(1.0 + yy - xx - zz)
+        q = ((zx - xz) / s, (yx + xy) / s, 0.25 * s, (zy + yz) / s)
     else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q = ((yx - xy) / s, (xz + zx) / s, (zy + yz) / s, 0.25 * s)
+        s = 2.0 * math.sqrt(1.0 + zz - xx - yy)
+        q = ((xy - yx) / s, (zx + xz) / s, (zy + yz) / s, 0.25 * s)
     if q[0] < 0:
         q = (-q[0], -q[1], -q[2], -q[3])
     return q

@@ -1,8 +1,9 @@
 """Sliding-mode attitude controller with a boundary layer (alternative to the attitude PID).
 
 Per body axis, with the quaternion error vector e (rad, see
-:func:`~flightwind_ros.quad.attitude_pid.quaternion_error`) and the rate error
-ė ≈ ω_d − ω (ω_d = 0: the reference rate is not fed forward)::
+:func:`~flightwind_ros.quad.attitude_pid.quaternion_error`) and its rate ė (the
+backward difference of e through the attitude PID's derivative filter ``attitude.tau_d_s``,
+so a moving set-point's rate ω_d is included: ė ≈ ω_d − ω)::
 
     s = ė + λ e                         sliding surface
     α = λ ė + k sat(s/φ) + η s          angular-acceleration command (rad/s²)
@@ -46,10 +47,15 @@ class SlidingModeAttitude:
         self.u_max = list(p["attitude.max_accel_rad_s2"])
         self.J = [[float(inertia_kg_m2[i][j]) for j in range(3)] for i in range(3)]
         self.gyro = bool(p["attitude.gyroscopic_compensation"])
+        tau = p["attitude.tau_d_s"]
+        self._a = tau / (tau + self.dt_s)
+        self._b = 1.0 / (tau + self.dt_s)
         self.reset()
 
     def reset(self) -> None:
-        """No internal state besides diagnostics."""
+        """Clear the error-rate filter."""
+        self._e_prev = None
+        self._ed = [0.0, 0.0, 0.0]
         self.error = (0.0, 0.0, 0.0)
         self.surface = (0.0, 0.0, 0.0)
         self.saturated = False
@@ -60,21 +66,24 @@ class SlidingModeAttitude:
         return self.lam[axis] * g, self.lam[axis] + g
 
     def linear_controller(self, axis: int):
-        """C(s) = kp + kd s of the boundary-layer law (python-control)."""
+        """C(s) = kp + kd s/(tau_d s + 1) of the boundary-layer law (python-control)."""
         import control
 
         kp, kd = self.equivalent_pd(axis)
-        return control.tf([kd, kp], [1.0])
+        s = control.tf("s")
+        return kp + kd * s / (self.p["attitude.tau_d_s"] * s + 1)
 
     def step(self, q, omega, qd, alpha_ff=(0.0, 0.0, 0.0)) -> tuple:
         """Torque (N m, body FLU) driving attitude ``q`` with rate ``omega`` to ``qd``."""
         e = quaternion_error(q, qd)
         self.error = e
+        ep = self._e_prev if self._e_prev is not None else e
+        self._e_prev = e
         out = [0.0, 0.0, 0.0]
         surf = [0.0, 0.0, 0.0]
         sat_any = False
         for i in range(3):
-            ed = -omega[i]
+            ed = self._ed[i] = self._a * self._ed[i] + self._b * (e[i] - ep[i])
             s = ed + self.lam[i] * e[i]
             surf[i] = s
             r = s / self.phi[i]

@@ -355,9 +355,17 @@ class Vehicle:
         vb = self.nominal_voltage_v if v_batt is None else v_batt
         return self.throttle_for_thrust(self.weight_n / 4.0, vb)
 
-    def motor_time_constant_s(self, omega_rad_s: float) -> float:
-        """Linearised rotor-speed time constant τ = J / (Kt Ke / R + 2 kq ω) at operating speed ω."""
-        return self.rotor_inertia_kg_m2 / (self.kt_n_m_a * self.ke_v_s_rad / self.resistance_ohm
+    def motor_time_constant_s(self, omega_rad_s: float, throttle: float | None = None, motors_stepped: int = 4) -> float:
+        """Linearised rotor-speed time constant τ = J / (Kt Ke / R_eff + 2 kq ω) at operating speed ω.
+
+        Without ``throttle``: R_eff = R (stiff supply). With it, the pack resistance seen through
+        the ESCs is included: when ``motors_stepped`` motors at duty u change together,
+        R_eff = R + n u² R_batt (battery sag slows the response).
+        """
+        r = self.resistance_ohm
+        if throttle is not None:
+            r += motors_stepped * throttle * throttle * float(self.params["battery.resistance_ohm"])
+        return self.rotor_inertia_kg_m2 / (self.kt_n_m_a * self.ke_v_s_rad / r
                                            + 2.0 * self.torque_coefficient * omega_rad_s)
 
     # ----- battery statics

@@ -66,8 +66,6 @@ def _table_rows(lines, start, path, stop_at_eot=True, count=None):
     for raw in lines[start:]:
         text = raw.split("!")[0].strip()
         if not text:
-            if count is None:
-                continue
             continue
         if stop_at_eot and text.upper().startswith("EOT"):
             break

@@ -186,7 +186,7 @@ def register(sub, groups) -> None:
     s.add_argument("--tsr", type=lambda t: _grid(t, "--tsr"), default=(0.5, 18.0, 36), metavar="MIN:MAX:N",
                    help="TSR grid (default 0.5:18:36)")
     s.add_argument("--pitch", type=lambda t: _grid(t, "--pitch"), default=(-5.0, 20.0, 26), metavar="MIN:MAX:N",
-                   help="pitch grid in deg (default -5:20:26)")
+                   help="pitch grid in deg (default -5:20:26; write a negative MIN as --pitch=-5:20:26)")
     s.add_argument("--out", default="runs/bem_surface", metavar="DIR", help="output folder (default %(default)s)")
     _add_rotor_args(s)
     add_json_flag(s)

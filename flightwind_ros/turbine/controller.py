@@ -59,6 +59,8 @@ class TurbineController:
         """One sample: returns the torque and pitch commands."""
         w_f = self.speed_filter.step(gen_speed_rad_s)
         t = self.torque.step(w_f, self.pitch.command_rad, wind_m_s)
-        p = self.pitch.step(w_f, blade_pitch_rad)
+        # rate limit from the previous command, not the measured pitch as DISCON does: DISCON assumes an
+        # ideal actuator, and a lagging servo fed "measured + 8°/s·dt" would only move at ω_n·Δ/(2ζ) ≈ 2°/s
+        p = self.pitch.step(w_f)
         self.output = ControllerOutput(t, p, w_f, self.torque.region)
         return self.output

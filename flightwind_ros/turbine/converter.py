@@ -32,7 +32,8 @@ import numpy as np
 from flightwind_ros.core.params import Param, ParamSchema, fail
 
 CONVERTER_PARAMS = [
-    Param("rsc.bandwidth_hz", 200.0, "RSC current-loop design bandwidth alpha_c / 2 pi (IMC)", "Hz", min=10.0, max=800.0),
+    Param("rsc.bandwidth_hz", 150.0, "RSC current-loop design bandwidth alpha_c / 2 pi (IMC)", "Hz",
+          min=10.0, max=800.0),
     Param("rsc.sample_rate_hz", 4000.0, "controller sampling rate (2 samples per 2 kHz carrier period)", "Hz",
           min=500.0, max=20000.0),
     Param("rsc.current_limit_pu", 1.25, "rotor current reference limit (converter continuous rating), referred",

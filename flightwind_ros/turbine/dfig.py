@@ -277,22 +277,21 @@ def operating_point(params: DFIGParameters, slip: float, torque_pu: float, q_s_p
     """Equivalent-circuit operating point that gives ``torque_pu`` and stator reactive power ``q_s_pu``
     (motor convention: torque < 0 generating, q_s < 0 delivering vars) at ``slip``.
 
-    The stator current follows from two scalar conditions (air-gap power, stator Q), solved by
-    ``scipy.optimize.fsolve``; the rotor current and voltage then follow from the circuit.
+    Closed form: in the frame of ``v_s`` the stator current ``a + j b`` has ``b = -Q / V`` and the
+    air-gap power ``P_ag = V a - R_s (a^2 + b^2)``, a quadratic in ``a`` (the small root is the
+    physical one); the rotor current and voltage then follow from the circuit.
     Returns :func:`equivalent_circuit`'s dict.
     """
     p = params
-    from scipy.optimize import fsolve
-
-    def resid(xy):
-        i_s = complex(xy[0], xy[1])
-        e = v_s - (p.rs + 1j * p.lls) * i_s
-        return [(e * np.conj(i_s)).real - torque_pu, (v_s * np.conj(i_s)).imag - q_s_pu]
-
-    sol, _info, ier, msg = fsolve(resid, [torque_pu / max(abs(v_s), 1e-3), 0.0], full_output=True, xtol=1e-13)
-    if ier != 1:
-        raise ValueError(f"no DFIG operating point for slip {slip}, torque {torque_pu} pu: {msg}")
-    i_s = complex(sol[0], sol[1])
+    vmag = abs(v_s)
+    if vmag <= 0:
+        raise ValueError("stator voltage must be non-zero")
+    b_ = -q_s_pu / vmag
+    disc = vmag * vmag - 4.0 * p.rs * (torque_pu + p.rs * b_ * b_)
+    if disc < 0:
+        raise ValueError(f"no DFIG operating point for slip {slip}, torque {torque_pu} pu: beyond the stator limit")
+    a_ = (vmag - math.sqrt(disc)) / (2.0 * p.rs)
+    i_s = complex(a_, b_) * (v_s / vmag)
     e = v_s - (p.rs + 1j * p.lls) * i_s
     i_r = e / (1j * p.lm) - i_s
     v_r = (p.rr + 1j * slip * p.llr) * i_r + slip * e

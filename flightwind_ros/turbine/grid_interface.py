@@ -116,7 +116,8 @@ class GridInterface:
         self.ts = 1.0 / v["rsc.sample_rate_hz"]
         self.rl, self.ll = self.grid.r_pu, self.grid.x_pu
         self.rf, self.lf = v["gsc.filter_r_pu"], v["gsc.filter_l_pu"]
-        self.lr_transient = p.lr - p.lm ** 2 / p.ls
+        # transient rotor inductance seen through the stator and the (known) transformer/line reactance
+        self.lr_transient = p.lr - p.lm ** 2 / (p.ls + self.ll)
         self.rsc_gains = conv.imc_current_pi(v["rsc.bandwidth_hz"], self.lr_transient, p.rr, p.omega_b)
         self.gsc_gains = conv.imc_current_pi(v["gsc.bandwidth_hz"], self.lf, self.rf, p.omega_b)
         self.vdc_ref = v["dc_link.voltage_ref_v"]
@@ -135,6 +136,7 @@ class GridInterface:
         self.settle_s = v["sim.settle_s"]
         self._sampled_cache: dict = {}
         self._lifted_cache: dict = {}
+        self._interp_memo: dict = {}
         self.loss_fraction = self._extra_loss_fraction()
         self.lvrt = LVRTController(self.lvrt_settings, v["crowbar.on_current_pu"], v["crowbar.off_current_pu"],
                                    v["crowbar.on_dc_v"], v["crowbar.min_on_s"], v["chopper.on_v"],
@@ -209,9 +211,10 @@ class GridInterface:
 
         xi = [x(6), z_r(2), z_f(2), v_r applied(2), v_c applied(2)], e = [v_th, i_r_ref, i_f_ref].
         """
-        s = self._sampled(key, False)
+        return self._closed_loop_from(self._sampled(key, False), key * self.bin)
+
+    def _closed_loop_from(self, s: _Sampled, wr: float):
         p, ts = self.p, self.ts
-        wr = key * self.bin
         kr, kf = self.rsc_gains, self.gsc_gains
         f = np.zeros((14, 14))
         g = np.zeros((14, 6))
@@ -238,30 +241,46 @@ class GridInterface:
         g[12:14, 4:6] = -kf.kp * I2
         return f, g
 
-    def linearised_loop(self, omega_gen_rad_s: float, loop: str = "rsc", axis: int = 0):
-        """Loop gain of the full sampled model broken at one converter-voltage command channel.
+    def complex_vector_loop(self, omega_gen_rad_s: float, loop: str = "rsc", n_freq: int = 4000) -> dict:
+        """Margins of the full sampled model with one converter's current loop broken (both axes).
 
-        ``loop`` "rsc" or "gsc", ``axis`` 0 = d, 1 = q; the other channels stay closed. The model is
-        the full network (stator and line transients, filter, decoupling, one-sample delay) at this
-        speed. Returns python-control discrete ``(L, T)``: loop gain (negative-feedback convention)
-        and the closed loop from that channel's current reference to its current.
+        The network, controller and delay are rotationally symmetric, so the 2x2 real loop gain
+        ``L = [[a, -b], [b, a]]`` (python-control state space, frequency response) is the complex
+        loop ``l(w) = a + j b`` over positive *and* negative frequencies (positive/negative
+        sequence). Returns the positive-sequence crossover and phase margin, the positive-sequence
+        closed-loop -3 dB bandwidth, and the negative-sequence ones, where the lightly damped
+        stator natural-flux pole near -f_s makes the loop cross 0 dB several times.
         """
         import control
 
         key = self._key(omega_gen_rad_s)
         f, g = self.closed_loop_matrices(key)
-        row = (10 if loop == "rsc" else 12) + axis
-        ref_col = (2 if loop == "rsc" else 4) + axis
-        out_state = (2 if loop == "rsc" else 4) + axis
+        row = 10 if loop == "rsc" else 12
+        col = 2 if loop == "rsc" else 4
         fo = f.copy()
-        fo[row, :] = 0.0
-        b = np.zeros((14, 1))
-        b[row, 0] = 1.0
-        c = f[row:row + 1, :]
-        lgain = control.ss(fo, b, -c, np.zeros((1, 1)), self.ts)
-        cl = control.ss(f, g[:, ref_col:ref_col + 1], np.eye(14)[out_state:out_state + 1, :], np.zeros((1, 1)),
-                        self.ts)
-        return lgain, cl
+        fo[row:row + 2, :] = 0.0
+        b = np.zeros((14, 2))
+        b[row, 0] = b[row + 1, 1] = 1.0
+        lgain = control.ss(fo, b, -f[row:row + 2, :], np.zeros((2, 2)), self.ts)
+        closed = control.ss(f, g[:, col:col + 2], np.eye(14)[col:col + 2, :], np.zeros((2, 2)), self.ts)
+        w = np.linspace(0.5, math.pi / self.ts * 0.999, n_freq)
+        lr = lgain.frequency_response(w)
+        tr = closed.frequency_response(w)
+        lf = lr.complex
+        tf = tr.complex
+        out = {}
+        for name, sgn, lseq, tseq in (("pos", 1.0, lf[0, 0] + 1j * lf[1, 0], tf[0, 0] + 1j * tf[1, 0]),
+                                      ("neg", -1.0, np.conj(lf[0, 0]) + 1j * np.conj(lf[1, 0]),
+                                       np.conj(tf[0, 0]) + 1j * np.conj(tf[1, 0]))):
+            mag = np.abs(lseq)
+            idx = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
+            # phase margin = angle from -1 to l(w), counted the way the Nyquist curve travels
+            pms = [float(sgn * ((np.degrees(np.angle(lseq[i])) + 360.0) % 360.0 - 180.0)) for i in idx]
+            low = np.nonzero(np.abs(tseq) < 10 ** (-3 / 20))[0]
+            out[f"{name}_crossover_hz"] = [float(w[i] / (2 * math.pi)) for i in idx]
+            out[f"{name}_phase_margin_deg"] = pms
+            out[f"{name}_bandwidth_hz"] = float(w[low[0]] / (2 * math.pi)) if low.size else float("inf")
+        return out
 
     def _lifted(self, key: int, n: int):
         lk = (key, n)
@@ -300,6 +319,37 @@ class GridInterface:
 
     def _key(self, omega_gen_rad_s: float) -> int:
         return int(round(self.p.omega_r_pu(omega_gen_rad_s) / self.bin))
+
+    def _bins(self, omega_gen_rad_s: float):
+        """Neighbouring speed bins and the linear-interpolation weight of the upper one."""
+        pos = self.p.omega_r_pu(omega_gen_rad_s) / self.bin
+        k0 = math.floor(pos)
+        return k0, pos - k0
+
+    def _sampled_at(self, omega_gen_rad_s: float, crowbar: bool) -> _Sampled:
+        """One-sample plant interpolated linearly between cached speed bins (error O(bin^2))."""
+        memo = self._interp_memo.get(crowbar)
+        if memo is not None and memo[0] == omega_gen_rad_s:
+            return memo[1]
+        k0, a = self._bins(omega_gen_rad_s)
+        s0 = self._sampled(k0, crowbar)
+        if a < 1e-12:
+            out = s0
+        else:
+            s1 = self._sampled(k0 + 1, crowbar)
+            b = 1.0 - a
+            out = _Sampled(b * s0.phi + a * s1.phi, b * s0.gam + a * s1.gam, b * s0.ct + a * s1.ct,
+                           b * s0.dt + a * s1.dt)
+        self._interp_memo[crowbar] = (omega_gen_rad_s, out)
+        return out
+
+    def _lifted_at(self, omega_gen_rad_s: float, n: int):
+        k0, a = self._bins(omega_gen_rad_s)
+        f0, g0 = self._lifted(k0, n)
+        if a < 1e-12:
+            return f0, g0
+        f1, g1 = self._lifted(k0 + 1, n)
+        return (1.0 - a) * f0 + a * f1, (1.0 - a) * g0 + a * g1
 
     def _vr_max(self) -> float:
         return conv.converter_voltage_limit_pu(self.vdc, self.p.turns_ratio * self.p.v_ll_v, self.m_max)
@@ -347,12 +397,13 @@ class GridInterface:
         """Put every electrical state at its steady state for this speed and torque; returns the outputs."""
         self._reset_state()
         self.t = t_s
-        key = self._key(omega_gen_rad_s)
-        f, g = self.closed_loop_matrices(key)
+        key = omega_gen_rad_s
+        wr = self.p.omega_r_pu(omega_gen_rad_s)
+        f, g = self._closed_loop_from(self._sampled_at(omega_gen_rad_s, False), wr)
         te = torque_ref_nm / self.p.t_base_nm
         vth = self.grid.source_dq(t_s)
         xi = np.zeros(14)
-        op = operating_point(self.p, 1.0 - key * self.bin, -te, -self.q_ref, complex(*vth))
+        op = operating_point(self.p, 1.0 - wr, -te, -self.q_ref, complex(*vth))
         xi[0:2] = op["i_s"].real, op["i_s"].imag
         xi[2:4] = op["i_r"].real, op["i_r"].imag
         xi[10:12] = op["v_r"].real, op["v_r"].imag
@@ -389,8 +440,8 @@ class GridInterface:
         self.wr = xi[10:12].copy()
         self.wc = xi[12:14].copy()
 
-    def _vt(self, key: int, xi=None, vth=None, crowbar: bool = False) -> complex:
-        s = self._sampled(key, crowbar)
+    def _vt(self, omega_gen_rad_s: float, xi=None, vth=None, crowbar: bool = False) -> complex:
+        s = self._sampled_at(omega_gen_rad_s, crowbar)
         if xi is None:
             xi = self._xi()
         if vth is None:
@@ -404,7 +455,7 @@ class GridInterface:
         """Advance the electrical states from ``t_s`` (default: internal time) by ``dt_s``; return outputs."""
         if t_s is not None:
             self.t = t_s
-        key = self._key(omega_gen_rad_s)
+        key = omega_gen_rad_s
         n = max(1, int(round(dt_s / self.ts)))
         te = torque_ref_nm / self.p.t_base_nm
         if self.tripped:
@@ -426,8 +477,8 @@ class GridInterface:
             raise SimulationError(f"electrical state not finite at t = {self.t:.4f} s: x = {self.x}")
         return self._outputs(omega_gen_rad_s, key)
 
-    def _fast_step(self, key: int, n: int, te: float) -> bool:
-        fn, gn = self._lifted(key, n)
+    def _fast_step(self, key: float, n: int, te: float) -> bool:
+        fn, gn = self._lifted_at(key, n)
         xi0 = self._xi()
         vth = self.grid.source_dq(self.t)
         vt0 = self._vt(key, xi0, vth)
@@ -467,11 +518,12 @@ class GridInterface:
         self.wr[:] = 0.0
         self.wc[:] = 0.0
 
-    def _detailed_steps(self, key: int, n: int, te: float):
+    def _detailed_steps(self, key: float, n: int, te: float):
         ts = self.ts
         p = self.p
         kr, kf = self.rsc_gains, self.gsc_gains
-        wr_pu = key * self.bin
+        wr_pu = p.omega_r_pu(key)
+        plants = {}
         lm, lr, ls = p.lm, p.lr, p.ls
         lf = self.lf
         sbase = p.s_base_va
@@ -484,7 +536,9 @@ class GridInterface:
         lv = self.lvrt
         for _ in range(n):
             vth = self.grid.source_dq(t)
-            s = self._sampled(key, self.crowbar)
+            s = plants.get(self.crowbar)
+            if s is None:
+                s = plants[self.crowbar] = self._sampled_at(key, self.crowbar)
             u = np.array([vth[0], vth[1], wr.real, wr.imag, wc.real, wc.imag])
             vtv = s.ct @ x + s.dt @ u
             vt = complex(vtv[0], vtv[1])
@@ -574,7 +628,7 @@ class GridInterface:
         self.zf[:] = (zf.real, zf.imag)
 
     # ------------------------------------------------------------------ outputs
-    def _outputs(self, omega_gen_rad_s: float, key: int) -> dict:
+    def _outputs(self, omega_gen_rad_s: float, key: float) -> dict:
         p = self.p
         sb = p.s_base_va
         x = self.x

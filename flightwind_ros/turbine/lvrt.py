@@ -234,7 +234,8 @@ class LVRTController:
 
 
 def judge_ride_through(t_s, v_pu, tripped, iq_pu, dip_start_s: float, s: LVRTSettings,
-                       iq_law_pu=None) -> dict:
+                       iq_law_pu=None, dip_end_s: float | None = None, measure_window_s: float = 0.02,
+                       v_law_pu=None) -> dict:
     """Judge a recorded dip against the curve and the reactive-current requirement.
 
     ``t_s, v_pu, tripped, iq_pu``: arrays of time, terminal RMS voltage, trip flag and terminal
@@ -252,8 +253,25 @@ def judge_ride_through(t_s, v_pu, tripped, iq_pu, dip_start_s: float, s: LVRTSet
     above = v >= curve - 1e-9
     trip_allowed = in_window & ~above
     compliant = not np.any(tr & ~trip_allowed & (t >= dip_start_s))
-    law = np.array([reactive_current_law(x, s) for x in v]) if iq_law_pu is None else np.asarray(iq_law_pu, float)
+    n_win = 1
+    if measure_window_s > 0 and t.size > 1:
+        n_win = max(1, int(round(measure_window_s / float(np.median(np.diff(t))))))
+
+    def causal_mean(a):
+        c = np.cumsum(np.concatenate([[0.0], a]))
+        idx = np.arange(1, a.size + 1)
+        lo = np.maximum(idx - n_win, 0)
+        return (c[idx] - c[lo]) / (idx - lo)
+
+    iq = causal_mean(iq)
+    if iq_law_pu is None:
+        vl = np.sqrt(causal_mean(np.asarray(v if v_law_pu is None else v_law_pu, float) ** 2))
+        law = np.array([reactive_current_law(x, s) for x in vl])
+    else:
+        law = causal_mean(np.asarray(iq_law_pu, float))
     dip = (t >= dip_start_s) & (v < s.deadband_pu if s.law == "grid_code" else v < 0.9)
+    if dip_end_s is not None:
+        dip = (t >= dip_start_s) & (t < dip_end_s)
     resp = math.inf
     if np.any(dip):
         t_dip = t[dip]

@@ -14,8 +14,8 @@ Gain design (selectable, ``controller.pitch.gain_design``):
   ω_n² = N K_I (−∂P/∂θ)/(J Ω₀), 2ζω_n = N K_P (−∂P/∂θ)/(J Ω₀); so
   K_P = 2 J Ω₀ ζ ω_n / (N (−∂P/∂θ)),  K_I = J Ω₀ ω_n² / (N (−∂P/∂θ)).
   ∂P/∂θ is computed from the rotor model at each region-3 operating point (rated speed, the
-  pitch that gives rated power) and fitted by ∂P/∂θ(θ) = ∂P/∂θ(0)/(1 + θ/θ_K) (a straight line
-  in 1/∂P/∂θ), which gives θ_K. [J09 Table 7-2]: ∂P/∂θ(0) = −25.52 MW/rad.
+  pitch that gives rated power) and fitted by the straight line ∂P/∂θ(θ) = ∂P/∂θ(0)(1 + θ/θ_K),
+  which gives θ_K. [J09 §7.2]: ∂P/∂θ(0) = −25.52 MW/rad, θ_K = 6.302336°.
 * ``ziegler_nichols`` – the seed's method: the ultimate gain K_u and period T_u of the
   proportional loop (rotor with aero and constant-power generator damping, speed filter, pitch
   actuator), from the gain margin (python-control ``margin``); classic PI row K_P = 0.45 K_u,
@@ -38,11 +38,13 @@ class PitchController:
     """Gain-scheduled PI with integrator clamping and rate limit (DISCON form). Angles in rad."""
 
     def __init__(self, dt_s: float, ref_gen_speed_rad_s: float, kp_s: float, ki: float,
-                 gain_schedule_kk_deg: float, min_deg: float, max_deg: float, max_rate_deg_s: float, **_unused):
+                 gain_schedule_kk_deg: float, min_deg: float, max_deg: float, max_rate_deg_s: float,
+                 schedule_min_pitch_deg: float = 0.0, **_unused):
         self.dt_s = dt_s
         self.w_ref = ref_gen_speed_rad_s
         self.kp, self.ki = kp_s, ki
         self.kk = math.radians(gain_schedule_kk_deg)
+        self.sched_min = math.radians(schedule_min_pitch_deg)
         self.lo, self.hi = math.radians(min_deg), math.radians(max_deg)
         self.max_step = math.radians(max_rate_deg_s) * dt_s
         self.int_err = 0.0
@@ -53,12 +55,13 @@ class PitchController:
         """Build from :class:`~flightwind_ros.turbine.turbine_params.TurbineParams`; ``gains`` override K_P/K_I/θ_K."""
         p = params.section("controller.pitch")
         if gains is not None:
-            p.update(kp_s=gains.kp_s, ki=gains.ki, gain_schedule_kk_deg=gains.kk_deg)
+            p.update(kp_s=gains.kp_s, ki=gains.ki, gain_schedule_kk_deg=gains.kk_deg,
+                     schedule_min_pitch_deg=gains.schedule_min_pitch_deg)
         return cls(dt_s=params["controller.dt_s"], **p)
 
     def gain_factor(self, pitch_rad: float) -> float:
-        """GK(θ) = 1/(1 + θ/θ_K)."""
-        return 1.0 / (1.0 + max(pitch_rad, 0.0) / self.kk)
+        """GK(θ) = 1/(1 + max(θ, θ_min,sched)/θ_K) (θ_min,sched = 0 in the NREL design)."""
+        return 1.0 / (1.0 + max(pitch_rad, self.sched_min) / self.kk)
 
     def reset(self, pitch_rad: float) -> None:
         """Bumpless start at ``pitch_rad`` with zero speed error (integrator preset as DISCON does)."""
@@ -110,6 +113,7 @@ class PitchGains:
     kk_deg: float
     design: str
     details: dict = field(default_factory=dict)
+    schedule_min_pitch_deg: float = 0.0
 
 
 AeroPower = Callable[[float, float, float], float]
@@ -150,11 +154,14 @@ def region3_operating_points(aero_power_w: AeroPower, winds_m_s, omega_rated_rad
 
 
 def fit_gain_schedule(points: list[OperatingPoint]) -> tuple[float, float]:
-    """Least-squares fit of 1/(∂P/∂θ) = (1 + θ/θ_K)/(∂P/∂θ)(0); returns (∂P/∂θ(0) W/rad, θ_K rad)."""
+    """Least-squares line ∂P/∂θ(θ) = ∂P/∂θ(0)·(1 + θ/θ_K) [J09 §7.2]; returns (∂P/∂θ(0) W/rad, θ_K rad).
+
+    The gain factor GK = 1/(1 + θ/θ_K) = ∂P/∂θ(0)/∂P/∂θ(θ) then keeps the loop gain constant.
+    """
     th = np.array([p.pitch_rad for p in points])
-    inv = 1.0 / np.array([p.dp_dtheta_w_per_rad for p in points])
-    b, a = np.polyfit(th, inv, 1)
-    return 1.0 / a, a / b
+    dp = np.array([p.dp_dtheta_w_per_rad for p in points])
+    b, a = np.polyfit(th, dp, 1)
+    return float(a), float(a / b)
 
 
 def pole_placement_gains(drivetrain_inertia_kg_m2: float, omega_rated_rotor_rad_s: float, gearbox_ratio: float,
@@ -218,6 +225,11 @@ def design_pitch_gains(params, aero_power_w: AeroPower | None, design: str | Non
     if len(pts) < 3:
         raise SimulationError("pitch gain design: fewer than 3 region-3 operating points found")
     dp0, kk = fit_gain_schedule(pts)
+    # The equilibrium-wake BEM has dP/dθ -> 0 at fine pitch (fine pitch sits at the CP optimum), so
+    # the fitted line nearly passes through the origin and GK(0) would be unbounded. The schedule is
+    # therefore held below the first region-3 point's pitch (J09's -25.5 MW/rad at 0° comes from a
+    # frozen-wake linearisation, which our BEM table does not reproduce).
+    sched_min = math.degrees(pts[0].pitch_rad)
     details = {"dp_dtheta0_w_per_rad": dp0, "kk_deg": math.degrees(kk), "drivetrain_inertia_kg_m2": j,
                "omega_rated_rotor_rad_s": w0,
                "points": [{"wind_m_s": p.wind_m_s, "pitch_deg": math.degrees(p.pitch_rad),
@@ -225,14 +237,16 @@ def design_pitch_gains(params, aero_power_w: AeroPower | None, design: str | Non
                           for p in pts]}
     if design == "pole_placement":
         kp, ki = pole_placement_gains(j, w0, n, dp0, c["design_zeta"], c["design_omega_n_rad_s"])
-        return PitchGains(kp, ki, math.degrees(kk), design, details)
+        return PitchGains(kp, ki, math.degrees(kk), design, details, sched_min)
     if design == "ziegler_nichols":
         p0 = pts[0]
-        plant = speed_loop_plant(j, w0, n, dp0, p0.dq_domega_nms, p_rated,
+        plant = speed_loop_plant(j, w0, n, p0.dp_dtheta_w_per_rad, p0.dq_domega_nms, p_rated,
                                  params["controller.speed_filter_corner_hz"],
                                  2 * math.pi * params["pitch_actuator.natural_frequency_hz"],
                                  params["pitch_actuator.damping_ratio"])
         kp, ki, ku, tu = ziegler_nichols_gains(plant)
-        details.update(ultimate_gain_s=ku, ultimate_period_s=tu)
-        return PitchGains(kp, ki, math.degrees(kk), design, details)
+        # ZN at the first region-3 point; referred back to θ = 0 through the same schedule
+        g1 = 1.0 + max(p0.pitch_rad, 0.0) / kk
+        details.update(ultimate_gain_s=ku, ultimate_period_s=tu, design_pitch_deg=math.degrees(p0.pitch_rad))
+        return PitchGains(kp * g1, ki * g1, math.degrees(kk), design, details, sched_min)
     raise ValueError(f"unknown pitch gain design {design!r}")

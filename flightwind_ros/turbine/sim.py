@@ -69,7 +69,9 @@ def steady_operating_point(aero, params, wind_m_s: float) -> OperatingPoint:
     n = params["drivetrain.gearbox_ratio"]
     eta = params["drivetrain.gearbox_efficiency"]
     t_c = params["drivetrain.coulomb_torque_nm"]
-    law = GeneratorTorqueController.from_params(params)
+    tq = params.section("controller.torque")
+    tq["mode"] = "k_omega2"  # the equilibrium of the k·ω² law (an MPPT run starts there too)
+    law = GeneratorTorqueController(dt_s=params["controller.dt_s"], gearbox_ratio=n, **tq)
     w_ref = params["controller.pitch.ref_gen_speed_rad_s"] / n
     p_rated = params["controller.torque.rated_power_mech_w"]
     v = float(wind_m_s)
@@ -407,7 +409,7 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
         return GridGenerator(GridInterface.from_config(efile if efile.exists() else None, ov))
 
     meta = {"scenario": s["name"], "kind": s["kind"], "source": str(sc.source) if sc.source else None,
-            "turbine_file": str(sc.turbine_file), "electrical": s["electrical"], "aero_model": s["aero_model"]}
+            "turbine_file": str(sc.turbine_file), "generator": s["electrical"], "aero_model": s["aero_model"]}
     if s["kind"] == "power_curve":
         pc = sc.power_curve
         winds = pc["winds_m_s"]

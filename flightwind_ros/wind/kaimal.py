@@ -10,8 +10,8 @@ A realisation of duration T at step Δt is synthesised by the inverse FFT of amp
 sqrt(S₁(f_k) Δf) (one-sided, Δf = 1/T) with uniformly random phases from a seeded
 ``numpy.random.default_rng`` — the spectral representation method (Shinozuka & Deodatis 1991),
 as TurbSim does for one point. The spectrum integrates to σ₁² over 0 < f < ∞; a record of
-finite length T keeps only f ≥ 1/T, whose expected variance is σ₁² (1 + 6 L₁/(T V))^(−2/3)
-(:func:`expected_record_variance`). IEC defines σ₁ as the standard deviation of a 10-minute
+finite length T keeps only the harmonics f ≥ 1/T, whose expected variance is about
+σ₁² (1 + 3 L₁/(T V))^(−2/3) (:func:`expected_record_variance`; 0.91 σ₁² at 11.4 m/s, 10 min). IEC defines σ₁ as the standard deviation of a 10-minute
 record, so by default (``scale_to_sigma=True``, like TurbSim's IEC scaling) the realisation is
 scaled to exactly σ₁; ``scale_to_sigma=False`` keeps the raw spectral amplitudes (used to test
 the PSD). The series is periodic with period T; ``speed(t)`` interpolates it linearly.
@@ -53,10 +53,16 @@ def kaimal_psd(f_hz, v_hub_m_s: float, sigma_m_s: float, length_scale_m: float):
 
 def expected_record_variance(sigma_m_s: float, v_hub_m_s: float, length_scale_m: float, duration_s: float,
                              dt_s: float) -> float:
-    """Expected variance of a realisation keeping 1/T ≤ f ≤ 1/(2Δt): the spectrum's integral over that band."""
-    a = length_scale_m / v_hub_m_s
-    f0, f1 = 1.0 / duration_s, 0.5 / dt_s
-    return sigma_m_s ** 2 * ((1.0 + 6.0 * f0 * a) ** (-2.0 / 3.0) - (1.0 + 6.0 * f1 * a) ** (-2.0 / 3.0))
+    """Expected variance of a realisation: Σ S₁(k/T)/T over its harmonics k = 1 … n/2−1.
+
+    ≈ σ₁² [(1 + 3 L₁/(T V))^(−2/3) − (1 + 3 L₁/(Δt V))^(−2/3)], the spectrum's integral from
+    1/(2T) (midpoint rule) to the Nyquist frequency.
+    """
+    n = int(round(duration_s / dt_s))
+    n += n % 2
+    df = 1.0 / (n * dt_s)
+    f = np.arange(1, n // 2) * df
+    return float(np.sum(kaimal_psd(f, v_hub_m_s, sigma_m_s, length_scale_m)) * df)
 
 
 class KaimalTurbulence(HubWind):

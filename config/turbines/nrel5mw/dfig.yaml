@@ -22,7 +22,7 @@
       rated_speed_rpm: 1173.7  # rated generator speed (NREL 5-MW) [rpm]
       rated_torque_nm: 43093.55  # rated generator torque on the HSS (NREL 5-MW) [N m]
     rsc:
-      bandwidth_hz: 200.0  # RSC current-loop design bandwidth alpha_c / 2 pi (IMC) [Hz]
+      bandwidth_hz: 150.0  # RSC current-loop design bandwidth alpha_c / 2 pi (IMC) [Hz]
       sample_rate_hz: 4000.0  # controller sampling rate (2 samples per 2 kHz carrier period) [Hz]
       current_limit_pu: 1.25  # rotor current reference limit (converter continuous rating), referred [pu]
       current_trip_pu: 2.0  # RSC over-current trip (IGBT peak rating), referred to the stator [pu]

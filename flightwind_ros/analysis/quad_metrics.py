@@ -1,0 +1,215 @@
+"""Quadrotor run metrics: pure functions, arrays in, dicts out.
+
+The batch runner (``flightwind sim quad``) and the bag analysis call the same
+functions on the same columns (time, true position/attitude, reference, estimate,
+battery), so a bag's metrics equal the runner's. Units SI; angles reported in degrees
+where the key says ``_deg``. Quaternions are wxyz (body FLU -> world ENU).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+AXES = ("x", "y", "z")
+
+
+def _window(t: np.ndarray, t_start: float = 0.0, t_end: float | None = None) -> np.ndarray:
+    t = np.asarray(t, float)
+    m = t >= t_start - 1e-12
+    if t_end is not None:
+        m &= t <= t_end + 1e-12
+    return m
+
+
+def tracking_errors(t, position_m, reference_m, t_start_s: float = 0.0) -> dict:
+    """RMS and max absolute error per axis ({x, y, z}, m), 3-D RMS/max and mean |z error| from ``t_start_s``."""
+    m = _window(t, t_start_s)
+    e = np.asarray(position_m, float)[m] - np.asarray(reference_m, float)[m]
+    if len(e) == 0:
+        nan = {a: float("nan") for a in AXES}
+        return {"tracking_rms_m": nan, "tracking_max_m": nan, "tracking_rms_3d_m": float("nan"),
+                "tracking_max_3d_m": float("nan"), "mean_abs_z_error_m": float("nan")}
+    rms = np.sqrt(np.mean(e ** 2, axis=0))
+    mx = np.max(np.abs(e), axis=0)
+    n = np.linalg.norm(e, axis=1)
+    return {"tracking_rms_m": dict(zip(AXES, rms.tolist())), "tracking_max_m": dict(zip(AXES, mx.tolist())),
+            "tracking_rms_3d_m": float(np.sqrt(np.mean(n ** 2))), "tracking_max_3d_m": float(n.max()),
+            "mean_abs_z_error_m": float(np.mean(np.abs(e[:, 2])))}
+
+
+def step_response(t, y, y0: float, y1: float, t_step_s: float, settle_band: float = 0.02) -> dict:
+    """Rise time (10–90 %), overshoot (% of the step), settling time (within ``settle_band`` of the step)
+    and the seed's 90 % crossing time of a set-point step y0 -> y1 at ``t_step_s``."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    m = t >= t_step_s
+    tt, yy = t[m] - t_step_s, y[m]
+    d = y1 - y0
+    out = {"step_size": float(d), "rise_time_s": None, "time_to_90pct_s": None, "overshoot_pct": None,
+           "settling_time_s": None}
+    if abs(d) < 1e-12 or len(tt) < 2:
+        return out
+    r = (yy - y0) / d
+    i10 = np.argmax(r >= 0.1) if np.any(r >= 0.1) else None
+    i90 = np.argmax(r >= 0.9) if np.any(r >= 0.9) else None
+    if i10 is not None and i90 is not None:
+        out["rise_time_s"] = float(tt[i90] - tt[i10])
+        out["time_to_90pct_s"] = float(tt[i90])
+    out["overshoot_pct"] = float(max(0.0, (r.max() - 1.0) * 100.0))
+    outside = np.nonzero(np.abs(r - 1.0) > settle_band)[0]
+    if len(outside) == 0:
+        out["settling_time_s"] = 0.0
+    elif outside[-1] < len(tt) - 1:
+        out["settling_time_s"] = float(tt[outside[-1] + 1])
+    return out
+
+
+def euler_deg(q) -> np.ndarray:
+    """ZYX roll, pitch, yaw (deg) of quaternions (N, 4) wxyz, for display and oscillation metrics."""
+    q = np.asarray(q, float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.degrees(np.column_stack([roll, pitch, yaw]))
+
+
+def tilt_deg(q) -> np.ndarray:
+    """Angle between body z and world z (deg) of quaternions (N, 4)."""
+    q = np.asarray(q, float)
+    bzz = 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+    return np.degrees(np.arccos(np.clip(bzz, -1, 1)))
+
+
+def attitude_oscillation_deg(t, q, t_start_s: float = 0.0) -> dict:
+    """Half peak-to-peak of roll and pitch (deg) from ``t_start_s``: the oscillation amplitude about the mean."""
+    m = _window(t, t_start_s)
+    if not np.any(m):
+        return {"roll": float("nan"), "pitch": float("nan")}
+    e = euler_deg(np.asarray(q, float)[m])
+    return {"roll": float(0.5 * np.ptp(e[:, 0])), "pitch": float(0.5 * np.ptp(e[:, 1]))}
+
+
+def attitude_error_deg(q_true, q_est) -> np.ndarray:
+    """Rotation angle (deg) between true and estimated attitudes, per sample."""
+    a = np.asarray(q_true, float)
+    b = np.asarray(q_est, float)
+    d = np.abs(np.sum(a * b, axis=1))
+    return np.degrees(2 * np.arccos(np.clip(d, 0, 1)))
+
+
+def tilt_error_deg(q_true, q_est) -> np.ndarray:
+    """Angle (deg) between the true and estimated body z axes (heading excluded)."""
+    def bz(q):
+        q = np.asarray(q, float)
+        w, x, y, z = q.T
+        return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+    c = np.sum(bz(q_true) * bz(q_est), axis=1)
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
+
+
+def estimator_errors(t, pos_true, pos_est, vel_true, vel_est, q_true, q_est, t_start_s: float = 0.0) -> dict:
+    """RMS/max position (m), velocity (m/s), attitude and tilt (deg) estimation errors."""
+    m = _window(t, t_start_s)
+    if not np.any(m):
+        return {}
+    ep = np.linalg.norm(np.asarray(pos_est, float)[m] - np.asarray(pos_true, float)[m], axis=1)
+    ev = np.linalg.norm(np.asarray(vel_est, float)[m] - np.asarray(vel_true, float)[m], axis=1)
+    ea = attitude_error_deg(np.asarray(q_true)[m], np.asarray(q_est)[m])
+    et = tilt_error_deg(np.asarray(q_true)[m], np.asarray(q_est)[m])
+    rms = lambda x: float(np.sqrt(np.mean(x ** 2)))  # noqa: E731
+    return {"position_rms_m": rms(ep), "position_max_m": float(ep.max()), "velocity_rms_m_s": rms(ev),
+            "velocity_max_m_s": float(ev.max()), "attitude_rms_deg": rms(ea), "attitude_max_deg": float(ea.max()),
+            "tilt_rms_deg": rms(et), "tilt_max_deg": float(et.max())}
+
+
+def battery_figures(t, voltage_v, current_a, soc) -> dict:
+    """Minimum voltage (V), energy drawn (Wh, trapezoid of V·I), charge used (Ah), final state of charge."""
+    t = np.asarray(t, float)
+    v = np.asarray(voltage_v, float)
+    i = np.asarray(current_a, float)
+    if len(t) < 2:
+        return {"min_battery_voltage_v": float(v.min()) if len(v) else None, "energy_used_wh": 0.0}
+    p = v * i
+    e_j = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
+    q_as = float(np.sum(0.5 * (i[1:] + i[:-1]) * np.diff(t)))
+    return {"min_battery_voltage_v": float(v.min()), "energy_used_wh": e_j / 3600.0,
+            "charge_used_ah": q_as / 3600.0, "final_soc": float(np.asarray(soc)[-1]),
+            "mean_power_w": float(e_j / (t[-1] - t[0])) if t[-1] > t[0] else None}
+
+
+def disturbance_verdict(t, z_m, z_ref_m, q, t_onset_s: float, z_limit_m: float = 0.3,
+                        roll_limit_deg: float = 5.0) -> dict:
+    """The seed's disturbance test: after the onset, |z error| must stay below ``z_limit_m`` (else
+    "altitude loop gain too low") and the roll oscillation below ``roll_limit_deg`` (else
+    "attitude loop bandwidth too low"). Returns figures, ``pass`` and the reasons."""
+    m = _window(t, t_onset_s)
+    if not np.any(m):
+        return {"pass": False, "reasons": [f"no samples after the disturbance onset t = {t_onset_s} s"]}
+    ez = float(np.max(np.abs(np.asarray(z_m, float)[m] - np.asarray(z_ref_m, float)[m])))
+    e = euler_deg(np.asarray(q, float)[m])
+    roll_osc = float(0.5 * np.ptp(e[:, 0]))
+    roll_max = float(np.max(np.abs(e[:, 0])))
+    ok = ez < z_limit_m and roll_osc < roll_limit_deg
+    reasons = []
+    if ez >= z_limit_m:
+        reasons.append(f"altitude error {ez:.3f} m >= {z_limit_m} m: altitude loop gain too low (seed)")
+    if roll_osc >= roll_limit_deg:
+        reasons.append(f"roll oscillation {roll_osc:.2f} deg >= {roll_limit_deg} deg: attitude loop bandwidth "
+                       "too low (seed)")
+    if ok:
+        reasons.append(f"altitude error {ez:.3f} m < {z_limit_m} m and roll oscillation {roll_osc:.2f} deg < "
+                       f"{roll_limit_deg} deg")
+    return {"pass": ok,
+            "z_error_max_m": ez, "roll_oscillation_deg": roll_osc, "roll_max_deg": roll_max,
+            "z_limit_m": z_limit_m, "roll_limit_deg": roll_limit_deg, "onset_s": t_onset_s, "reasons": reasons}
+
+
+def _cols(data: Mapping, names) -> np.ndarray:
+    return np.column_stack([np.asarray(data[n], float) for n in names])
+
+
+def compute_metrics(data: Mapping, scenario: Mapping | None = None, trajectory=None,
+                    gravity_m_s2: float = 9.80665) -> dict:
+    """Every metric of a run from its logged columns (see ``quad.sim.LOG_COLUMNS``).
+
+    ``scenario`` (the scenario section) gives ``metrics_start_s`` and the disturbance test;
+    ``trajectory`` an ideal step (``StepTrajectory``) for the step-response figures.
+    """
+    sc = dict(scenario or {})
+    t = np.asarray(data["t_s"], float)
+    if len(t) == 0:
+        return {"samples": 0}
+    t0 = float(sc.get("metrics_start_s", 0.0))
+    pos = _cols(data, ("x_m", "y_m", "z_m"))
+    ref = _cols(data, ("ref_x_m", "ref_y_m", "ref_z_m"))
+    q = _cols(data, ("qw", "qx", "qy", "qz"))
+    out = {"samples": int(len(t))}
+    out.update(tracking_errors(t, pos, ref, t0))
+    out["max_tilt_deg"] = float(tilt_deg(q).max())
+    out["attitude_oscillation_deg"] = attitude_oscillation_deg(t, q, t0)
+    est = estimator_errors(t, pos, _cols(data, ("est_x_m", "est_y_m", "est_z_m")),
+                           _cols(data, ("vx_m_s", "vy_m_s", "vz_m_s")),
+                           _cols(data, ("est_vx_m_s", "est_vy_m_s", "est_vz_m_s")), q,
+                           _cols(data, ("est_qw", "est_qx", "est_qy", "est_qz")))
+    out["estimator_error"] = est
+    out.update(battery_figures(t, data["battery_v"], data["battery_a"], data["battery_soc"]))
+    if trajectory is not None and getattr(trajectory, "step_time_s", None) is not None:
+        ts = trajectory.step_time_s
+        out["step_response"] = {a: step_response(t, pos[:, i], float(trajectory.start_m[i]),
+                                                 float(trajectory.end_m[i]), ts)
+                                for i, a in enumerate(AXES) if abs(trajectory.end_m[i] - trajectory.start_m[i]) > 1e-9}
+        sz = out["step_response"].get("z")
+        if sz:
+            out["rise_time_s"] = sz["rise_time_s"]
+            out["overshoot_pct"] = sz["overshoot_pct"]
+            out["settling_time_s"] = sz["settling_time_s"]
+    onset = float(sc.get("disturbance_time_s", -1.0))
+    if onset >= 0:
+        out["disturbance"] = disturbance_verdict(t, pos[:, 2], ref[:, 2], q, onset,
+                                                 float(sc.get("pass_z_error_m", 0.3)),
+                                                 float(sc.get("pass_roll_oscillation_deg", 5.0)))
+    return out

@@ -1,0 +1,239 @@
+"""Closed-loop batch runner (no ROS): plant, sensors, estimator, controller and wind at their own rates.
+
+One base step is the plant step ``dt``; every other rate is an integer multiple
+(checked at start-up): controller attitude loop every ``n_att`` steps, position loop
+inside the controller every ``n_pos`` attitude samples, sensors at their rates
+(:class:`~.sensors.SensorSuite`), wind sampled at ``wind.rate_hz`` and held, the
+log at ``scenario.log_rate_hz``. The controller is discrete with zero-order hold:
+the throttles it computes at ``t_k`` are applied over [t_k, t_k + T_att).
+
+Each piece is a plain object stepped by this loop and nothing else (no globals), so
+the ROS nodes wrap the same objects. The hot loop touches the plant's state tuple
+directly (``plant._s``; building numpy arrays through the public properties at 1 kHz
+would cost more than the controller) — read-only.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.params import ConfigError, check_multiple
+from flightwind_ros.quad.controller import QuadController, Reference, check_sample_times, load_controller_params
+from flightwind_ros.quad.estimator import StateEstimator
+from flightwind_ros.quad.plant import QuadrotorPlant
+from flightwind_ros.quad.scenario import Scenario, load_scenario
+from flightwind_ros.quad.sensors import SensorSuite
+from flightwind_ros.quad.trajectory import build_trajectory, limits_from_params
+from flightwind_ros.quad.vehicle import load_vehicle
+
+log = logging.getLogger("flightwind.sim.quad")
+
+LOG_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "qw", "qx", "qy", "qz",
+               "wx_rad_s", "wy_rad_s", "wz_rad_s",
+               "ref_x_m", "ref_y_m", "ref_z_m", "ref_vx_m_s", "ref_vy_m_s", "ref_vz_m_s", "ref_yaw_rad",
+               "est_x_m", "est_y_m", "est_z_m", "est_vx_m_s", "est_vy_m_s", "est_vz_m_s",
+               "est_qw", "est_qx", "est_qy", "est_qz",
+               "u1", "u2", "u3", "u4", "rotor1_rad_s", "rotor2_rad_s", "rotor3_rad_s", "rotor4_rad_s",
+               "thrust_cmd_n", "battery_v", "battery_a", "battery_soc", "wind_x_m_s", "wind_y_m_s", "wind_z_m_s"]
+
+
+def make_wind(p: Mapping, seed: int):
+    """Wind model (common ``velocity(t, position)`` interface) from the scenario's wind section, or None."""
+    model = p["model"]
+    if model == "none":
+        return None
+    if model == "constant":
+        from flightwind_ros.wind.steady import ConstantWind
+
+        return ConstantWind(p["velocity_m_s"])
+    if model == "step":
+        from flightwind_ros.wind.steady import StepWind
+
+        return StepWind(p["velocity_m_s"], p["step_time_s"], p["before_m_s"], p["rise_s"])
+    from flightwind_ros.wind.dryden import DrydenWind
+
+    return DrydenWind(p["velocity_m_s"], p["w20_m_s"], p["sample_dt_s"], seed)
+
+
+@dataclass
+class SimResult:
+    """Recorded time series (``data[column]`` arrays), metrics and run facts."""
+
+    data: dict
+    metrics: dict
+    scenario: Scenario | None = None
+    info: dict = field(default_factory=dict)
+
+    def save(self, out_dir: str, csv: bool = True) -> dict:
+        """Write ``timeseries.npz`` (+ ``timeseries.csv``) and ``metrics.json``; return the paths."""
+        os.makedirs(out_dir, exist_ok=True)
+        paths = {"npz": os.path.join(out_dir, "timeseries.npz"), "metrics": os.path.join(out_dir, "metrics.json")}
+        np.savez_compressed(paths["npz"], **self.data)
+        if csv:
+            paths["csv"] = os.path.join(out_dir, "timeseries.csv")
+            arr = np.column_stack([self.data[c] for c in LOG_COLUMNS])
+            np.savetxt(paths["csv"], arr, delimiter=",", header=",".join(LOG_COLUMNS), comments="", fmt="%.9g")
+        from flightwind_ros.cli import to_json
+
+        with open(paths["metrics"], "w", encoding="utf-8") as fh:
+            fh.write(to_json(self.metrics, indent=2) + "\n")
+        return paths
+
+
+class QuadSim:
+    """Everything a scenario needs, built and cross-checked; :meth:`run` simulates it."""
+
+    def __init__(self, scenario: Scenario, controller_overrides: Mapping | None = None,
+                 estimator_enabled: bool | None = None):
+        self.scenario = sc = scenario
+        src = sc.path
+        v_over = dict(sc.vehicle_overrides)
+        if sc.vehicle["plant_dt_s"] > 0:
+            v_over["plant.dt_s"] = sc.vehicle["plant_dt_s"]
+        self.vehicle = veh = load_vehicle(sc.vehicle_path(), v_over)
+        self.dt_s = dt = veh.plant_dt_s
+        c_over = dict(sc.controller_overrides)
+        if controller_overrides:
+            c_over.update(controller_overrides)
+        self.ctrl_params = load_controller_params(sc.controller_path(), c_over)
+        try:
+            check_sample_times(self.ctrl_params, dt)
+            check_multiple("scenario.log_rate_hz", 1.0 / sc.scenario["log_rate_hz"], "plant.dt_s", dt, rtol=1e-6)
+            check_multiple("wind.rate_hz", 1.0 / sc.wind["rate_hz"], "plant.dt_s", dt, rtol=1e-6)
+        except ConfigError as err:
+            raise err.with_source(src or "scenario") from None
+        self.controller = QuadController(self.ctrl_params, veh)
+        seed = sc.scenario["seed"]
+        max_thrust = 4 * veh.max_thrust_per_rotor_n(veh.nominal_voltage_v) / veh.total_mass_kg
+        limits = limits_from_params(sc.trajectory, max_thrust_accel_m_s2=None)
+        self.trajectory, self.time_scale = build_trajectory(sc.trajectory, limits)
+        self.wind = make_wind(sc.wind, seed)
+        self.estimator_enabled = sc.estimator["enabled"] if estimator_enabled is None else estimator_enabled
+        self.plant = QuadrotorPlant(veh, dt, seed)
+        self.sensors = SensorSuite(veh, seed, dt)
+        self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu)
+        self.max_thrust_accel_m_s2 = max_thrust
+
+    def run(self, duration_s: float | None = None, progress: bool = False) -> SimResult:
+        """Simulate; returns the time series and metrics."""
+        from flightwind_ros.analysis.quad_metrics import compute_metrics
+
+        sc = self.scenario
+        dur = sc.scenario["duration_s"] if duration_s is None else float(duration_s)
+        dt = self.dt_s
+        veh = self.vehicle
+        ctrl = self.controller
+        plant = self.plant
+        n_steps = int(round(dur / dt))
+        n_att = int(round(ctrl.dt_s / dt))
+        n_pos = n_att * ctrl.n_pos
+        n_log = int(round(1.0 / (sc.scenario["log_rate_hz"] * dt)))
+        n_wind = int(round(1.0 / (sc.wind["rate_hz"] * dt)))
+        pos_dt = n_pos * dt
+        # reference table at the position-loop rate
+        tab = self.trajectory.tabulate(pos_dt, dur + pos_dt)
+        refs = [Reference(tuple(p), tuple(v), tuple(a), float(y)) for p, v, a, y in
+                zip(tab.position_m.tolist(), tab.velocity_m_s.tolist(), tab.acceleration_m_s2.tolist(),
+                    tab.yaw_rad.tolist())]
+        r0 = refs[0]
+        if sc.scenario["start_on_ground"]:
+            plant.reset((r0.position_m[0], r0.position_m[1], 0.0), r0.yaw_rad, on_ground=True)
+        else:
+            plant.reset(r0.position_m, r0.yaw_rad, on_ground=False)
+        s = plant._s
+        ctrl.reset(plant.battery_voltage_v)
+        use_est = self.estimator_enabled
+        est = self.estimator
+        est.reset(0.0, s[0:3], s[3:6], s[6:10])
+        sensors = self.sensors
+        wind_model = self.wind
+        if wind_model is not None:
+            wind_model.reset(sc.scenario["seed"])
+        wind = (0.0, 0.0, 0.0)
+        stop_reserve = sc.scenario["stop_at_battery_reserve"]
+        reserve = veh.params["battery.reserve_soc"]
+        rows = []
+        append = rows.append
+        thr = ctrl.throttle
+        v_batt = plant.battery_voltage_v
+        i_batt = plant.battery_current_a
+        ref = r0
+        next_progress = time.perf_counter() + 2.0
+        stopped = None
+        wall0 = time.perf_counter()
+        k = 0
+        for k in range(n_steps):
+            t = k * dt
+            s = plant._s
+            if k % n_att == 0:
+                if k % n_pos == 0:
+                    ref = refs[k // n_pos]
+                    aux = plant._outputs()   # battery voltage measured at the position rate
+                    v_batt, i_batt = aux[0], aux[1]
+                    if stop_reserve and s[17] <= reserve:
+                        stopped = f"battery reached the reserve state of charge {reserve:.2f} at t = {t:.1f} s"
+                        break
+                if use_est:
+                    ep, ev, eq, ew = est.state
+                    thr = ctrl.step(t, ep, ev, eq, ew, ref, v_batt)
+                else:
+                    thr = ctrl.step(t, s[0:3], s[3:6], s[6:10], s[10:13], ref, v_batt)
+            if wind_model is not None and k % n_wind == 0:
+                w = wind_model.velocity(t, s[0:3])
+                wind = (float(w[0]), float(w[1]), float(w[2]))
+            if k % n_log == 0:
+                ep, ev, eq, _ = est.state
+                append((t,) + tuple(s[0:13]) + tuple(ref.position_m) + tuple(ref.velocity_m_s) + (ref.yaw_rad,)
+                       + ep + ev + eq + tuple(thr) + tuple(s[13:17]) + (ctrl.thrust_n, v_batt, i_batt, s[17])
+                       + wind)
+            plant.step(thr, wind)
+            m = sensors.update(plant)
+            if m.imu is not None:
+                est.update_imu(m.t_s, m.imu.accel_m_s2.tolist(), m.imu.gyro_rad_s.tolist())
+            for fix in m.gps:
+                est.update_gps(fix)
+            if m.baro_altitude_m is not None:
+                est.update_baro(m.baro_altitude_m)
+            if m.mag_t is not None:
+                est.update_mag(m.mag_t.tolist())
+            if progress and (k & 1023) == 0 and time.perf_counter() > next_progress:
+                next_progress = time.perf_counter() + 2.0
+                sys.stderr.write(f"\r[flightwind.sim.quad] t = {t:7.1f} / {dur:.1f} s")
+                sys.stderr.flush()
+        wall = time.perf_counter() - wall0
+        if progress:
+            sys.stderr.write("\n")
+        sim_t = (k + 1) * dt if stopped is None else k * dt
+        data = {c: np.array(col) for c, col in zip(LOG_COLUMNS, zip(*rows))} if rows else \
+            {c: np.zeros(0) for c in LOG_COLUMNS}
+        info = {"wall_time_s": wall, "sim_duration_s": sim_t, "stopped": stopped,
+                "time_scale": self.time_scale, "estimator_in_loop": use_est}
+        metrics = compute_metrics(data, scenario=sc.scenario, trajectory=self.trajectory,
+                                  gravity_m_s2=veh.gravity_m_s2)
+        metrics.update({"real_time_factor": sim_t / wall if wall > 0 else None, "sim_duration_s": sim_t,
+                        "wall_time_s": wall, "scenario": sc.name, "estimator_in_loop": use_est,
+                        "controller": f"{ctrl.type}/{self.ctrl_params['attitude.law']}",
+                        "plant_dt_s": dt, "attitude_rate_hz": 1.0 / ctrl.dt_s,
+                        "position_rate_hz": self.ctrl_params["position.rate_hz"],
+                        "trajectory_time_scale": self.time_scale, "stopped": stopped})
+        return SimResult(data, metrics, sc, info)
+
+
+def run_scenario(path, duration_s: float | None = None, out_dir: str | None = None,
+                 overrides: Mapping | None = None, controller_overrides: Mapping | None = None,
+                 estimator_enabled: bool | None = None, progress: bool = False) -> SimResult:
+    """Load, run and (optionally) save a scenario."""
+    sc = load_scenario(path, overrides)
+    res = QuadSim(sc, controller_overrides, estimator_enabled).run(duration_s, progress)
+    if out_dir:
+        res.info["paths"] = res.save(out_dir)
+    return res

@@ -1,0 +1,138 @@
+"""``flightwind sim turbine`` (closed-loop batch run) and ``flightwind tune turbine`` (pitch-loop design)."""
+from __future__ import annotations
+
+import logging
+import math
+import sys
+
+log = logging.getLogger("flightwind.turbine")
+
+
+def register(sub, groups) -> None:
+    """Add ``sim turbine`` and ``tune turbine`` to the CLI."""
+    from flightwind_ros.cli import add_json_flag
+
+    p = groups["sim"].add_parser("turbine", help="closed-loop wind turbine run (no ROS): time series + metrics.json",
+                                 description="Run a turbine scenario: wind -> BEM rotor -> drivetrain/tower/pitch "
+                                             "<-> controller <-> generator (ideal or averaged DFIG/grid).")
+    p.add_argument("--scenario", required=True, help="scenario YAML, e.g. config/scenarios/turbine_gust.yaml")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--out", default=None, help="output folder for timeseries.npz/csv and metrics.json")
+    p.add_argument("--csv", action="store_true", help="write the time series as CSV instead of NPZ")
+    add_json_flag(p)
+    p.set_defaults(func=_sim)
+
+    t = groups["tune"].add_parser("turbine", help="pitch-loop design (dP/dθ, gains per pitch) and drivetrain mode",
+                                  description="Print the drivetrain torsional mode, tower mode, the BEM pitch "
+                                              "sensitivity per region-3 wind speed and the pitch gains of each design.")
+    t.add_argument("--turbine", default=None, help="turbine.yaml (default: shipped NREL 5-MW)")
+    add_json_flag(t)
+    t.set_defaults(func=_tune)
+
+
+def _progress(done, total, *_):
+    print(f"[flightwind.turbine] {done:.0f}/{total:.0f}", file=sys.stderr, flush=True)
+
+
+def _sim(args) -> int:
+    from flightwind_ros.cli import emit
+    from flightwind_ros.turbine.scenario import load_scenario
+    from flightwind_ros.turbine.sim import run_scenario
+
+    sc = load_scenario(args.scenario)
+    if sc.ignored_sections:
+        log.debug("ignoring sections %s", sc.ignored_sections)
+    m = run_scenario(sc, args.duration, args.out, "csv" if args.csv else "npz", progress=_progress)
+    m.pop("_series", None)
+    emit(args, m, _sim_text)
+    return 0
+
+
+def _sim_text(m: dict) -> str:
+    lines = [f"scenario {m['scenario']} ({m['kind']}, generator {m['generator']})"]
+    if m["kind"] == "power_curve":
+        lines.append(f"{'V m/s':>6} {'rpm':>7} {'pitch°':>7} {'P_el MW':>8} {'P_aero MW':>9} {'T kN':>7}")
+        for r in m["power_curve"]:
+            lines.append(f"{r['wind_m_s']:6.1f} {r['rotor_rpm']:7.3f} {r['pitch_deg']:7.2f} {r['power_elec_w'] / 1e6:8.3f} "
+                         f"{r['power_aero_w'] / 1e6:9.3f} {r['thrust_n'] / 1e3:7.1f}")
+    else:
+        pe = m["power_elec_w"]
+        lines += [f"mean electrical power {pe['mean'] / 1e6:.3f} MW (10-min means: "
+                  f"{', '.join(f'{x / 1e6:.3f}' for x in m['power_elec_10min_mean_w']) or 'run < 10 min'})",
+                  f"CP (mean) {m['cp_mean']:.3f}",
+                  f"rotor speed {m['rotor_speed_rpm']['mean']:.3f} rpm (std {m['rotor_speed_rpm']['std']:.3f}, "
+                  f"max {m['rotor_speed_rpm']['max']:.3f})",
+                  f"pitch {m['pitch_deg']['mean']:.2f} deg (std {m['pitch_deg']['std']:.2f}, max {m['pitch_deg']['max']:.2f})",
+                  f"max thrust {m['thrust_max_n'] / 1e3:.1f} kN, max tower-base moment "
+                  f"{m['tower_base_moment_max_nm'] / 1e6:.2f} MN·m"]
+        if m.get("lvrt"):
+            v = m["lvrt"]
+            lines.append(f"LVRT: ride-through {v['ride_through']}, curve compliant {v['curve_compliant']}, "
+                         f"reactive response {v['response_time_s']:.3f} s (ok {v['response_ok']})")
+    lines.append(f"real-time factor {m['real_time_factor']:.1f}x")
+    return "\n".join(lines)
+
+
+def tune_report(turbine_file=None) -> dict:
+    """Figures of ``flightwind tune turbine``."""
+    from flightwind_ros.turbine.drivetrain import TwoMassDrivetrain
+    from flightwind_ros.turbine.pitch_control import design_pitch_gains
+    from flightwind_ros.turbine.sim import aero_power_function, load_rotor
+    from flightwind_ros.turbine.tower import TowerForeAft
+    from flightwind_ros.turbine.turbine_params import load_turbine_params
+
+    params = load_turbine_params(turbine_file)
+    dt = TwoMassDrivetrain.from_params(params)
+    tw = TowerForeAft.from_params(params)
+    _rotor, table = load_rotor(params)
+    p = aero_power_function(table)
+    designs = {}
+    for d in ("nrel", "pole_placement", "ziegler_nichols"):
+        g = design_pitch_gains(params, p, d)
+        designs[d] = {"kp_s": g.kp_s, "ki": g.ki, "kk_deg": g.kk_deg}
+        if d == "ziegler_nichols":
+            designs[d].update(ultimate_gain_s=g.details["ultimate_gain_s"], ultimate_period_s=g.details["ultimate_period_s"])
+        if d == "pole_placement":
+            sens = g.details
+    gains_per_pitch = []
+    for pt in sens["points"]:
+        th = math.radians(pt["pitch_deg"])
+        row = {"wind_m_s": pt["wind_m_s"], "pitch_deg": pt["pitch_deg"], "dp_dtheta_mw_per_rad": pt["dp_dtheta_w_per_rad"] / 1e6}
+        for d, g in designs.items():
+            gk = 1.0 / (1.0 + th / math.radians(g["kk_deg"]))
+            row[f"{d}_kp_s"] = g["kp_s"] * gk
+            row[f"{d}_ki"] = g["ki"] * gk
+        gains_per_pitch.append(row)
+    return {
+        "drivetrain": {"natural_frequency_hz": dt.natural_frequency_hz(), "damping_ratio": dt.damping_ratio(),
+                       "total_inertia_lss_kg_m2": dt.total_inertia_lss_kg_m2},
+        "tower": {"natural_frequency_hz": tw.natural_frequency_hz, "modal_mass_kg": tw.modal_mass_kg,
+                  "stiffness_n_m": tw.stiffness_n_m},
+        "pitch_sensitivity": {"dp_dtheta0_mw_per_rad": sens["dp_dtheta0_w_per_rad"] / 1e6, "kk_deg": sens["kk_deg"]},
+        "designs": designs,
+        "gains_per_pitch": gains_per_pitch,
+    }
+
+
+def _tune(args) -> int:
+    from flightwind_ros.cli import emit
+
+    r = tune_report(args.turbine)
+
+    def text(r):
+        d = r["drivetrain"]
+        lines = [f"drivetrain torsion: {d['natural_frequency_hz']:.3f} Hz, zeta {d['damping_ratio']:.3f}, "
+                 f"J_total {d['total_inertia_lss_kg_m2']:.4g} kg m^2 (LSS)",
+                 f"tower fore-aft: {r['tower']['natural_frequency_hz']:.3f} Hz, modal mass {r['tower']['modal_mass_kg']:.4g} kg",
+                 f"BEM pitch sensitivity: dP/dθ(0) = {r['pitch_sensitivity']['dp_dtheta0_mw_per_rad']:.2f} MW/rad, "
+                 f"θ_K = {r['pitch_sensitivity']['kk_deg']:.3f}°"]
+        for k, g in r["designs"].items():
+            lines.append(f"  {k:16s} KP = {g['kp_s']:.5f} s, KI = {g['ki']:.5f}, θ_K = {g['kk_deg']:.3f}°")
+        lines.append(f"{'V':>5} {'pitch°':>7} {'dP/dθ MW/rad':>13} {'KP nrel':>9} {'KP pole':>9} {'KP ZN':>9}")
+        for row in r["gains_per_pitch"]:
+            lines.append(f"{row['wind_m_s']:5.1f} {row['pitch_deg']:7.2f} {row['dp_dtheta_mw_per_rad']:13.2f} "
+                         f"{row['nrel_kp_s']:9.5f} {row['pole_placement_kp_s']:9.5f} {row['ziegler_nichols_kp_s']:9.5f}")
+        return "\n".join(lines)
+
+    emit(args, r, text)
+    return 0

@@ -1,0 +1,307 @@
+"""Steady BEM (flightwind_ros.turbine.bem) against CCBlade's NREL 5-MW test, published CP data and
+momentum theory."""
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from flightwind_ros.cli import main
+from flightwind_ros.core.params import ConfigError
+from flightwind_ros.core.paths import config_path
+from flightwind_ros.turbine.bem import ROTOR_SCHEMA, BladeElementMomentum
+
+NREL = config_path("turbines", "nrel5mw")
+
+# ---- CCBlade's published NREL 5-MW test: WISDEM/CCBlade test/test_ccblade.py, TestNREL5MW.test_thrust_torque
+# (operating points Uinf [m/s], Omega [rpm], pitch [deg] and reference Pref [kW], Tref [kN], Qref [kN m];
+# CCBlade asserts |dQ| < 0.15 MN m, |dP| < 0.2 MW, |dT| < 0.15 MN for Uinf < 15 m/s after removing
+# m_rotor g sin(5 deg) = 110 t * 9.81 * sin 5 deg = 94.05 kN of rotor weight from Tref).
+CC_U = np.array([3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14], dtype=float)
+CC_RPM = np.array([6.972, 7.183, 7.506, 7.942, 8.469, 9.156, 10.296, 11.431, 11.890, 12.100, 12.100, 12.100])
+CC_PITCH = np.array([0, 0, 0, 0, 0, 0, 0, 0, 0, 3.823, 6.602, 8.668])
+CC_P_KW = np.array([42.9, 188.2, 427.9, 781.3, 1257.6, 1876.2, 2668.0, 3653.0, 4833.2, 5296.6, 5296.6, 5296.6])
+CC_T_KN = np.array([171.7, 215.9, 268.9, 330.3, 398.6, 478.0, 579.2, 691.5, 790.6, 690.0, 608.4, 557.9])
+CC_Q_KNM = np.array([58.8, 250.2, 544.3, 939.5, 1418.1, 1956.9, 2474.5, 3051.1, 3881.3, 4180.1, 4180.1, 4180.1])
+ROTOR_WEIGHT_KN = 110.0 * 9.81 * math.sin(math.radians(5.0))
+
+# ---- ROSCO Test_Cases/NREL-5MW/Cp_Ct_Cq.NREL5MW.txt (NREL/ROSCO, CCBlade-generated), pitch 0 column
+ROSCO_CP_PITCH0 = {5.0: 0.342452, 6.0: 0.434596, 7.0: 0.462253, 7.5: 0.465861, 8.0: 0.465005,
+                   9.0: 0.452807, 10.0: 0.431280}
+
+
+@pytest.fixture(scope="module")
+def rotor():
+    return BladeElementMomentum.from_config(None)
+
+
+@pytest.fixture(scope="module")
+def ccblade_rotor():
+    return BladeElementMomentum.from_config(NREL / "rotor_ccblade.yaml")
+
+
+def _ccblade_deltas(rot):
+    m = rot.solve_many(CC_U, CC_RPM * math.pi / 30.0, np.radians(CC_PITCH))
+    assert m["converged"].all()
+    return (m["power_w"] / 1e6 - CC_P_KW / 1e3, m["torque_nm"] / 1e6 - CC_Q_KNM / 1e3,
+            m["thrust_n"] / 1e6 - (CC_T_KN - ROTOR_WEIGHT_KN) / 1e3)
+
+
+@pytest.mark.parametrize("cfg", ["rotor_ccblade.yaml", "rotor.yaml"])
+def test_reproduces_ccblade_nrel5mw_table(cfg):
+    rot = BladeElementMomentum.from_config(NREL / cfg)
+    # CCBlade's inputs, stated explicitly (they are also the shipped values)
+    p = rot.params
+    assert (p["rho_kg_m3"], p["mu_pa_s"], p["precone_deg"], p["tilt_deg"], p["shear_exponent"],
+            p["hub_height_m"], p["sectors"]) == (1.225, 1.81206e-5, 2.5, -5.0, 0.2, 90.0, 8)
+    assert p["tip_loss"] and p["hub_loss"] and p["wake_rotation"] and p["drag_in_induction"]
+    dp, dq, dt = _ccblade_deltas(rot)
+    for u, a, b, c in zip(CC_U, dp, dq, dt):
+        print(f"{cfg} U={u:4.0f}  dP {a:+.4f} MW  dQ {b:+.4f} MN m  dT {c:+.4f} MN")
+    assert np.all(np.abs(dp) < 0.2)
+    assert np.all(np.abs(dq) < 0.15)
+    assert np.all(np.abs(dt) < 0.15)
+
+
+def test_raw_linear_polars_fall_outside_ccblade_tolerance_at_14ms():
+    """The documented modelling choice: without CCBlade's spline smoothing the 14 m/s point fails."""
+    rot = BladeElementMomentum.from_config(NREL / "rotor_ccblade.yaml", overrides={"polar_smoothing": "linear"})
+    dp, dq, _ = _ccblade_deltas(rot)
+    assert abs(dp[-1]) > 0.2 or abs(dq[-1]) > 0.15
+    assert np.all(np.abs(dp[:-3]) < 0.2)
+
+
+def test_cp_max_of_uniform_inflow_rotor_matches_jonkman(rotor):
+    """Jonkman et al. 2009 (NREL/TP-500-38060) sec. 7: peak CP 0.482 at TSR 7.55, pitch 0 (uniform inflow)."""
+    rot = BladeElementMomentum.from_config(None, overrides={"shear_exponent": 0.0, "tilt_deg": 0.0})
+    table = rot.cp_ct_table(np.arange(6.0, 9.01, 0.25), np.radians(np.arange(-2.0, 2.01, 0.5)))
+    cp, tsr, pitch = table.max_cp()
+    assert cp == pytest.approx(0.482, abs=0.01)
+    assert 7.0 <= tsr <= 8.0
+    assert abs(math.degrees(pitch)) <= 1.0
+
+
+def test_shipped_rotor_cp_matches_rosco_table(rotor):
+    table = rotor.cp_ct_table(np.array(list(ROSCO_CP_PITCH0)), np.radians([0.0, 0.5]))
+    np.testing.assert_allclose(table.cp[0], list(ROSCO_CP_PITCH0.values()), atol=0.01)
+    cp, tsr, _ = rotor.cp_ct_table(np.arange(5.0, 10.01, 0.5), np.radians([-1.0, 0.0, 1.0])).max_cp()
+    assert cp == pytest.approx(0.466, abs=0.01) and tsr == pytest.approx(7.5, abs=0.5)
+
+
+# ---------------------------------------------------------------- momentum theory on an ideal rotor
+def _ideal_rotor(tmp_path, **switches):
+    alpha = np.arange(-180.0, 180.01, 1.0)
+    rows = [f"{a:.2f} {math.pi * math.sin(2 * math.radians(a)):.8f} 0.0 0.0" for a in alpha]
+    head = ["ideal flat plate: Cl = pi sin(2 alpha), Cd = 0", "t", "t", "1 n", "1.0 re", "0 ctrl", "10 stall",
+            "0 a0", "6.28 slope", "1 cn+", "-1 cn-", "0 acd", "0.0 cdmin"]
+    (tmp_path / "plate.dat").write_text("\n".join(head + rows + ["EOT"]) + "\n")
+    r = np.linspace(8.0, 60.0, 14)
+    lines = ["RNodes AeroTwst DRNodes Chord NFoil PrnElm"]
+    for ri in r:
+        twist = math.degrees(math.atan(2.0 / (3.0 * 7.0 * ri / 63.0))) - 4.0
+        lines.append(f"{ri:.4f} {twist:.4f} 4.0 {2.5 * 40.0 / ri + 0.5:.4f} 1 NOPRINT")
+    (tmp_path / "blade.dat").write_text("\n".join(lines) + "\n")
+    params = dict(blade_file="blade.dat", airfoil_files=["plate.dat"], polar_smoothing="linear",
+                  precone_deg=0.0, tilt_deg=0.0, shear_exponent=0.0, tip_loss=False, hub_loss=False,
+                  drag_in_induction=False, high_induction=False, wake_rotation=True)
+    params.update(switches)
+    path = tmp_path / "rotor.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    return BladeElementMomentum.from_config(path)
+
+
+@pytest.mark.parametrize("wind, rpm", [(8.0, 9.0), (11.0, 12.0), (6.0, 12.0)])
+def test_ideal_rotor_elements_satisfy_momentum_theory(tmp_path, wind, rpm):
+    """Losses off, zero drag: annulus thrust 4 pi rho U^2 a(1-a) r and torque 4 pi rho U Omega a'(1-a) r^3."""
+    rot = _ideal_rotor(tmp_path)
+    om = rpm * math.pi / 30.0
+    res = rot.solve(wind, om, 0.0)
+    assert res.converged
+    r, a, ap = res.r_m, res.a[0], res.ap[0]
+    rho = rot.rho
+    dT_blades = rot.B * res.np_n_m[0]                  # N/m (precone 0)
+    dQ_blades = rot.B * res.tp_n_m[0] * r
+    np.testing.assert_allclose(dT_blades, 4 * math.pi * rho * wind ** 2 * a * (1 - a) * r, rtol=1e-6)
+    np.testing.assert_allclose(dQ_blades, 4 * math.pi * rho * wind * om * ap * (1 - a) * r ** 3, rtol=1e-6)
+    # local thrust coefficient CT = 4a(1-a) <= 1 in the momentum region
+    ct_local = dT_blades / (0.5 * rho * wind ** 2 * 2 * math.pi * r)
+    np.testing.assert_allclose(ct_local, 4 * a * (1 - a), rtol=1e-6)
+
+
+def test_betz_limit_never_exceeded(tmp_path, rotor):
+    ideal = _ideal_rotor(tmp_path).cp_ct_table(np.arange(1.0, 16.0, 0.5), np.radians(np.arange(-6, 10.1, 1.0)))
+    real = rotor.cp_ct_table(np.arange(0.5, 18.1, 0.5), np.radians(np.arange(-5, 20.1, 1.0)))
+    betz = 16.0 / 27.0
+    assert np.nanmax(ideal.cp) < betz
+    assert np.nanmax(ideal.cp) > 0.45                  # the ideal rotor gets close
+    assert np.nanmax(real.cp) < betz
+
+
+# ---------------------------------------------------------------- edge cases and extreme inputs
+def test_parked_rotor(rotor):
+    res = rotor.solve(10.0, 0.0, 0.0)
+    assert res.converged and res.power_w == 0.0
+    assert res.thrust_n > 0.0 and res.torque_nm > 0.0          # starting torque of a parked rotor
+    assert np.all(res.a == 0.0)
+
+
+def test_still_air(rotor):
+    res = rotor.solve(0.0, 0.0, 0.0)
+    assert res.converged and res.power_w == 0.0 and res.thrust_n == 0.0
+
+
+@pytest.mark.parametrize("wind, rpm", [(0.0, 10.0), (-5.0, 10.0), (10.0, -5.0)])
+def test_no_windmill_solution_is_reported(rotor, wind, rpm):
+    res = rotor.solve(wind, rpm * math.pi / 30.0, 0.0)
+    assert not res.converged
+    assert res.n_unconverged > 0 and "no" in res.message
+    assert math.isfinite(res.thrust_n) and math.isfinite(res.torque_nm)
+
+
+@pytest.mark.parametrize("wind, rpm, pitch_deg", [
+    (25.0, 12.1, 0.0),      # deep stall (alpha ~ 20-40 deg)
+    (3.0, 14.0, -5.0),      # very high TSR (~31): turbulent-wake / propeller-brake states
+    (11.4, 12.1, 90.0),     # feathered
+    (5.0, 1.0, 0.0),        # very low TSR
+])
+def test_extreme_inputs_converge_or_report(rotor, wind, rpm, pitch_deg):
+    res = rotor.solve(wind, rpm * math.pi / 30.0, math.radians(pitch_deg))
+    assert math.isfinite(res.power_w) and math.isfinite(res.thrust_n)
+    if res.converged:
+        assert res.max_residual < 1e-6
+    else:
+        assert res.n_unconverged > 0
+
+
+def test_non_finite_input_raises(rotor):
+    with pytest.raises(ValueError, match="wind_m_s"):
+        rotor.solve(float("nan"), 1.0, 0.0)
+
+
+def test_yaw_symmetry_and_power_loss():
+    rot = BladeElementMomentum.from_config(None, overrides={"shear_exponent": 0.0, "tilt_deg": 0.0})
+    p0 = rot.solve(9.0, 1.1, 0.0).power_w
+    p_plus = rot.solve(9.0, 1.1, 0.0, yaw_rad=math.radians(30.0)).power_w
+    p_minus = rot.solve(9.0, 1.1, 0.0, yaw_rad=math.radians(-30.0)).power_w
+    assert p_plus == pytest.approx(p_minus, rel=1e-6)          # mirror symmetry without shear/tilt
+    assert math.cos(math.radians(30)) ** 3 - 0.1 < p_plus / p0 < math.cos(math.radians(30))
+
+
+def test_symmetric_rotor_uses_one_sector():
+    a = BladeElementMomentum.from_config(None, overrides={"shear_exponent": 0.0, "tilt_deg": 0.0, "sectors": 1})
+    b = BladeElementMomentum.from_config(None, overrides={"shear_exponent": 0.0, "tilt_deg": 0.0, "sectors": 36})
+    assert a.solve(10, 1.2, 0.0).power_w == pytest.approx(b.solve(10, 1.2, 0.0).power_w, rel=1e-12)
+
+
+# ---------------------------------------------------------------- fast table path
+def test_aero_table_matches_full_solve(rotor):
+    table = rotor.aero_table()
+    for u, rpm, pitch in zip(CC_U, CC_RPM, CC_PITCH):
+        om = rpm * math.pi / 30.0
+        res = rotor.solve(u, om, math.radians(pitch))
+        q, t = table.torque_thrust(u, om, math.radians(pitch))
+        assert q == pytest.approx(res.torque_nm, rel=0.02, abs=5e3)
+        assert t == pytest.approx(res.thrust_n, rel=0.02)
+    assert table.torque_thrust(0.0, 1.0, 0.0) == (0.0, 0.0)
+    q_parked, _ = table.torque_thrust(10.0, 0.0, 0.0)
+    assert q_parked == pytest.approx(rotor.solve(10.0, 0.0, 0.0).torque_nm, rel=1e-6)
+
+
+def test_rosco_file_round_trip(tmp_path, rotor):
+    table = rotor.cp_ct_table(np.array([4.0, 7.0, 10.0]), np.radians([0.0, 5.0]))
+    path = tmp_path / "Cp_Ct_Cq.txt"
+    table.write_rosco(path)
+    nums = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
+    np.testing.assert_allclose([float(v) for v in nums[0].split()], [0.0, 5.0])
+    np.testing.assert_allclose([float(v) for v in nums[3].split()], table.cp[0], atol=1e-6)
+
+
+# ---------------------------------------------------------------- configuration errors
+def _cfg(tmp_path, **changes):
+    base = yaml.safe_load((NREL / "rotor.yaml").read_text())
+    params = base["/**"]["ros__parameters"]
+    params["blade_file"] = str(NREL / params["blade_file"])
+    params["airfoil_files"] = [str(NREL / f) for f in params["airfoil_files"]]
+    params.update(changes)
+    path = tmp_path / "rotor.yaml"
+    path.write_text(yaml.safe_dump(base))
+    return path
+
+
+@pytest.mark.parametrize("changes, key", [
+    (dict(blades=0), "blades"),
+    (dict(tip_radius_m=1.0), "tip_radius_m"),
+    (dict(hub_height_m=50.0), "hub_height_m"),
+    (dict(polar_smoothing="cubic"), "polar_smoothing"),
+    (dict(rotor_radius=63.0), "rotor_radius"),
+    (dict(blade_file="missing.dat"), "blade_file"),
+    (dict(airfoil_files=["missing.dat"]), "airfoil"),
+])
+def test_bad_rotor_files_give_config_errors(tmp_path, changes, key):
+    with pytest.raises(ConfigError, match=key) as err:
+        BladeElementMomentum.from_config(_cfg(tmp_path, **changes))
+    assert "rotor.yaml" in str(err.value)
+
+
+def test_airfoil_index_out_of_range(tmp_path):
+    with pytest.raises(ConfigError, match="airfoil indices"):
+        BladeElementMomentum.from_config(_cfg(tmp_path, airfoil_files=[str(NREL / "airfoils_ad13/DU21_A17.dat")]))
+
+
+def test_schema_defaults_are_the_shipped_file():
+    shipped = ROTOR_SCHEMA.load(NREL / "rotor.yaml")
+    assert shipped == ROTOR_SCHEMA.defaults()
+
+
+# ---------------------------------------------------------------- CLI
+def test_cli_point_json(capsys):
+    rc = main(["bem", "point", "--wind", "10", "--rpm", "11.44", "--pitch", "0", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    for key in ("power_w", "thrust_n", "torque_nm", "cp", "ct", "cq", "converged", "iterations"):
+        assert key in out
+    assert out["converged"] is True
+    assert out["power_w"] == pytest.approx(out["torque_nm"] * 11.44 * math.pi / 30, rel=1e-9)
+    assert 3.0e6 < out["power_w"] < 4.0e6
+
+
+def test_cli_point_overrides_and_unconverged_exit_code(capsys):
+    rc = main(["bem", "point", "--wind", "10", "--rpm", "11.44", "--tilt", "0", "--shear", "0", "--json"])
+    flat = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    rc = main(["bem", "point", "--wind", "-2", "--rpm", "11.44", "--json"])
+    bad = json.loads(capsys.readouterr().out)
+    assert rc == 1 and bad["converged"] is False
+    assert flat["cp"] > 0.47
+
+
+@pytest.mark.parametrize("argv", [
+    ["bem", "point", "--wind", "ten", "--rpm", "11"],
+    ["bem", "point", "--rpm", "11"],
+    ["bem", "surface", "--tsr", "5:2:3"],
+])
+def test_cli_bad_arguments_are_argparse_errors(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_cli_bad_values_are_config_errors(capsys, tmp_path):
+    assert main(["bem", "point", "--wind", "10", "--rpm", "11", "--shear", "5"]) == 2
+    assert main(["bem", "point", "--wind", "10", "--rpm", "11", "--turbine", str(tmp_path / "x.yaml")]) == 2
+    assert main(["bem", "point", "--wind", "10", "--rpm", "-3"]) == 2
+    err = capsys.readouterr().err
+    assert "shear_exponent" in err and "Traceback" not in err
+
+
+def test_cli_surface(tmp_path, capsys):
+    rc = main(["bem", "surface", "--tsr", "5:10:6", "--pitch=-1:2:4", "--out", str(tmp_path), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["cp_max"] == pytest.approx(0.46, abs=0.01) and out["grid"] == [6, 4]
+    data = np.loadtxt(tmp_path / "cp_ct_cq.csv", delimiter=",", skiprows=1)
+    assert data.shape == (24, 6)
+    assert (tmp_path / "cp_surface.png").stat().st_size > 1000
+    assert (tmp_path / "Cp_Ct_Cq.txt").exists()

@@ -1,0 +1,116 @@
+"""Converter controls: IMC current loops (python-control margins on the sampled loop), the
+full-model step response against that loop, DC-link loop, fast == detailed stepping."""
+import math
+
+import control
+import numpy as np
+import pytest
+
+from flightwind_ros.turbine import converter as conv
+from flightwind_ros.turbine.grid_interface import GridInterface
+
+RATED_W = 1173.7 * math.pi / 30.0
+RATED_T = 43093.55
+
+
+@pytest.fixture(scope="module")
+def gi():
+    return GridInterface.from_config(None)
+
+
+def test_rsc_loop_bandwidth_and_phase_margin(gi):
+    """Linearised (decoupled) RSC loop, exact ZOH + 1-sample delay: BW >= 100 Hz, PM > 45 deg."""
+    loop, closed = conv.current_loop_discrete(gi.lr_transient, gi.p.rr, gi.p.omega_b, gi.rsc_gains, gi.ts)
+    gm, pm, wcg, wcp = control.margin(loop)
+    fig = conv.loop_figures(loop, closed)
+    assert pm > 45.0 and fig["phase_margin_deg"] == pytest.approx(pm)
+    assert 20 * math.log10(gm) > 6.0
+    assert wcp / (2 * math.pi) == pytest.approx(150.0, rel=0.02)       # IMC: crossover at alpha_c
+    assert fig["bandwidth_hz"] >= 100.0
+    # analytic check of the IMC loop: L = alpha Ts / (z (z - 1)) -> PM = 90 deg - w_c * 1.5 Ts
+    assert pm == pytest.approx(90.0 - math.degrees(wcp * 1.5 * gi.ts), abs=1.5)
+
+
+def test_gsc_and_dc_link_loops(gi):
+    loop, closed = conv.current_loop_discrete(gi.lf, gi.rf, gi.p.omega_b, gi.gsc_gains, gi.ts)
+    fig = conv.loop_figures(loop, closed)
+    assert fig["phase_margin_deg"] > 45.0 and fig["bandwidth_hz"] >= 100.0
+    loop, closed = conv.dc_link_loop(gi.cdc, gi.vdc_ref, gi.dc_gains, gi.values["gsc.bandwidth_hz"], gi.p.s_base_va)
+    fig = conv.loop_figures(loop, closed)
+    assert fig["crossover_hz"] == pytest.approx(8.0, rel=0.1)
+    assert fig["phase_margin_deg"] > 60.0
+
+
+def _step_full_model(gi, axis, amplitude=0.1, samples=80):
+    """Step the rotor-current reference of the full sampled model (network + both converters)."""
+    gi.reset(RATED_W, 0.6 * RATED_T)
+    f, g = gi._closed_loop_from(gi._sampled_at(RATED_W, False), gi.p.omega_r_pu(RATED_W))
+    xi = gi._xi()
+    vth = gi.grid.source_dq(0.0)
+    ir_ref, if_ref = gi._refs(gi.x, gi._vt(RATED_W), 0.6 * RATED_T / gi.p.t_base_nm, False, gi._dc_pi(0, False))
+    e = np.array([vth[0], vth[1], ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag])
+    assert np.max(np.abs(f @ xi + g @ e - xi)) < 1e-4           # reset really is a steady state
+    e[2 + axis] += amplitude
+    y = []
+    for _ in range(samples):
+        y.append((xi[2 + axis] - (e[2 + axis] - amplitude)) / amplitude)
+        xi = f @ xi + g @ e
+    return np.array(y)
+
+
+def _rise_time(y, ts):
+    return (np.argmax(y >= 0.9) - np.argmax(y >= 0.1)) * ts
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_full_model_step_response_agrees_with_loop_bandwidth(gi, axis):
+    y = _step_full_model(gi, axis)
+    loop, closed = conv.current_loop_discrete(gi.lr_transient, gi.p.rr, gi.p.omega_b, gi.rsc_gains, gi.ts)
+    _, y_ideal = control.step_response(closed, T=np.arange(y.size) * gi.ts)
+    y_ideal = np.ravel(y_ideal)
+    assert np.max(np.abs(y - y_ideal)) < 0.06
+    tr = _rise_time(y, gi.ts)
+    assert tr <= _rise_time(y_ideal, gi.ts) + 1.5 * gi.ts
+    # first-order-equivalent bandwidth of the measured response, 0.35 / t_rise
+    assert 0.35 / tr >= 100.0
+    assert y[-1] == pytest.approx(1.0, abs=0.03)
+
+
+def test_full_model_complex_vector_margins(gi):
+    """Full network, both RSC axes broken together: positive-sequence PM > 45 deg, BW >= 100 Hz."""
+    m = gi.complex_vector_loop(RATED_W, "rsc")
+    assert len(m["pos_crossover_hz"]) == 1 and m["pos_crossover_hz"][0] >= 100.0
+    assert m["pos_phase_margin_deg"][0] > 45.0
+    assert m["pos_bandwidth_hz"] >= 100.0
+    # closed loop of the full model is asymptotically stable (all sampled poles inside the unit circle)
+    f, _ = gi.closed_loop_matrices(gi._key(RATED_W))
+    assert np.max(np.abs(np.linalg.eigvals(f))) < 1.0
+
+
+def test_voltage_limits_and_chopper():
+    # 1150 V DC, SVPWM: peak phase 1150/sqrt(3) = 664 V = 0.428 of the 950 V x 2 referred rotor base
+    assert conv.converter_voltage_limit_pu(1150.0, 1900.0) == pytest.approx(1150 / math.sqrt(3) / (1900 * math.sqrt(2 / 3)))
+    assert conv.chopper_power_w(1265.0, 1.6, True) == pytest.approx(1265.0 ** 2 / 1.6)
+    assert conv.chopper_power_w(1265.0, 1.6, False) == 0.0
+
+
+def test_fast_equals_detailed():
+    """The lifted step and the sample-by-sample step are the same model in the linear regime."""
+    def run(fast):
+        g = GridInterface.from_config(None, overrides={"sim.fast_mode": fast})
+        w = 1100 * math.pi / 30
+        g.reset(w, 30000.0)
+        rows = []
+        for k in range(60):
+            tq = 30000.0 + 100.0 * k
+            w += 0.01 * 0.5
+            o = g.step(0.01, w, tq)
+            rows.append([o["torque_em_nm"], o["p_grid_w"], o["q_grid_var"], o["v_dc_v"], o["i_rotor_pu"]])
+        assert o["mode"] == ("fast" if fast else "detailed")
+        return np.array(rows)
+    a, b = run(True), run(False)
+    assert np.allclose(a[:, 0], b[:, 0], rtol=2e-3)
+    assert np.allclose(a[:, 1], b[:, 1], rtol=2e-3)
+    assert np.allclose(a[:, 3], b[:, 3], atol=0.5)
+    # the torque follows its ramp: electromagnetic torque within 1 % of the last reference
+    assert a[-1, 0] == pytest.approx(30000.0 + 100.0 * 59, rel=0.01)

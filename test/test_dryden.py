@@ -1,0 +1,92 @@
+"""Dryden turbulence (MIL-F-8785C low altitude) and the steady/step wind interface."""
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import welch
+
+from flightwind_ros.wind.dryden import (FT, W20_MODERATE_M_S, DrydenTurbulence, DrydenWind, dryden_psd,
+                                        low_altitude_scales_m, low_altitude_sigmas)
+from flightwind_ros.wind.steady import ConstantWind, StepWind, SumWind, wind_from_direction
+
+
+def test_scales_and_intensities_follow_the_standard():
+    # at 1000 ft the low-altitude model meets the medium-altitude isotropic values: L = 1000 ft, σu = σw
+    lu, lv, lw = low_altitude_scales_m(1000 * FT)
+    assert lu == pytest.approx(1000 * FT) and lw == pytest.approx(1000 * FT)
+    su, sv, sw = low_altitude_sigmas(1000 * FT, 15.0)
+    assert su == pytest.approx(sw) and sw == pytest.approx(1.5)
+    # at 100 ft: L_u = 100 / (0.177 + 0.0823)^1.2 ft, σu/σw = (0.2593)^-0.4
+    lu, _, lw = low_altitude_scales_m(100 * FT)
+    assert lu / FT == pytest.approx(100 / 0.2593 ** 1.2, rel=1e-4) and lw / FT == pytest.approx(100.0)
+    su, _, sw = low_altitude_sigmas(100 * FT, 10.0)
+    assert su / sw == pytest.approx(0.2593 ** -0.4, rel=1e-4)
+
+
+H, V, DT = 10.0, 10.0, 0.01
+
+
+@pytest.fixture(scope="module")
+def long_series():
+    """2^21 samples at 100 Hz (5.8 h, ~3000 longitudinal scale times), generated vectorised."""
+    d = DrydenTurbulence(W20_MODERATE_M_S, seed=11)
+    return d, d.series(2 ** 21, DT, H, V)
+
+
+@pytest.mark.parametrize("psd_component", [0, 1, 2])
+def test_welch_psd_and_variance_match_analytic(long_series, psd_component):
+    h, dt = H, DT
+    d, xs = long_series
+    x = xs[:, psd_component]
+    sig = d.sigmas(h)[psd_component]
+    L = d.scales_m(h)[psd_component]
+    assert x.std() == pytest.approx(sig, rel=0.06)
+    f, P = welch(x, fs=1 / dt, nperseg=2 ** 15)
+    ana = dryden_psd(2 * np.pi * f, sig, L, V, "uvw"[psd_component]) * 2 * np.pi   # one-sided per Hz
+    # compare in 1/3-octave bands over 0.02..10 Hz (a raw Welch bin scatters ~±9 % with 127 segments)
+    edges = np.geomspace(0.02, 10.0, 28)
+    bands = [(f >= a) & (f < b) for a, b in zip(edges[:-1], edges[1:])]
+    ratio = np.array([P[m].mean() / ana[m].mean() for m in bands if m.any()])
+    assert len(ratio) >= 20
+    assert np.all(np.abs(ratio - 1) < 0.25), (ratio.min(), ratio.max())
+    # analytic integral of the PSD equals σ² (one-sided convention)
+    w = np.linspace(0, 2000, 400001)
+    assert np.trapezoid(dryden_psd(w, sig, L, V, "uvw"[psd_component]), w) == pytest.approx(sig ** 2, rel=0.01)
+
+
+def test_variance_independent_of_sample_time():
+    d = DrydenTurbulence(W20_MODERATE_M_S, seed=3)
+    for dt in (0.002, 0.05):
+        ch = d.channels(dt, 20.0, 8.0)
+        for i, c in enumerate(ch):
+            var = float((c.C @ c.stationary_cov @ c.C.T)[0, 0])
+            assert var == pytest.approx(d.sigmas(20.0)[i] ** 2, rel=1e-9)
+
+
+def test_stepwise_sampling_is_the_same_process_and_seeded():
+    a = DrydenTurbulence(W20_MODERATE_M_S, seed=5)
+    b = DrydenTurbulence(W20_MODERATE_M_S, seed=5)
+    xa = np.array([a.sample(0.02, 30.0, 6.0) for _ in range(20000)])
+    xb = np.array([b.sample(0.02, 30.0, 6.0) for _ in range(50)])
+    np.testing.assert_array_equal(xa[:50], xb)                     # reproducible from the seed
+    c = DrydenTurbulence(W20_MODERATE_M_S, seed=6)
+    assert not np.allclose(xa[:50], np.array([c.sample(0.02, 30.0, 6.0) for _ in range(50)]))
+    # lag-1 correlation of the stepped u equals the exact discrete one e^(-dt V/L)
+    L = a.scales_m(30.0)[0]
+    r1 = np.corrcoef(xa[:-1, 0], xa[1:, 0])[0, 1]
+    assert r1 == pytest.approx(math.exp(-0.02 * 6.0 / L), abs=0.01)
+
+
+def test_wind_interface():
+    assert np.allclose(ConstantWind((1, 2, 0)).velocity(0, (0, 0, 5)), (1, 2, 0))
+    s = StepWind((4, 0, 0), t_step_s=2.0)
+    assert s.velocity(1.999, (0, 0, 0))[0] == 0 and s.velocity(2.0, (0, 0, 0))[0] == 4
+    np.testing.assert_allclose(wind_from_direction(5.0, 270.0), (5.0, 0.0, 0.0), atol=1e-12)  # westerly blows east
+    dw = DrydenWind((5.0, 0.0, 0.0), seed=2, sample_dt_s=0.01)
+    v = np.array([dw.velocity(k * 0.01, (0, 0, 20.0)) for k in range(20000)])
+    assert v[:, 0].mean() == pytest.approx(5.0, abs=0.5)
+    assert v[:, 2].std() == pytest.approx(0.1 * 5.0, rel=0.2)
+    dw.reset(2)
+    np.testing.assert_allclose(dw.velocity(0.0, (0, 0, 20.0)), v[0])
+    both = SumWind([ConstantWind((1, 0, 0)), StepWind((0, 1, 0), 1.0)])
+    np.testing.assert_allclose(both.velocity(2.0, (0, 0, 0)), (1, 1, 0))
