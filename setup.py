@@ -57,6 +57,7 @@ setup(
         "mcap-ros2-support>=0.5",
         "rainflow>=3.2,<4",
         "pymavlink>=2.4.40",
+        "allantools>=2019.9",
     ],
     extras_require={
         # On a ROS 2 Jazzy machine these come from the distribution instead.
@@ -74,7 +75,6 @@ setup(
         "test": [
             "pytest>=7",
             "pytest-timeout>=2.1",
-            "allantools>=2019.9",
         ],
         "export": ["pyarrow>=12"],
     },

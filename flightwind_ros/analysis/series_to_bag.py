@@ -283,3 +283,72 @@ def write_series_bag(path: str | Path, t_s, quad: Mapping | None = None, turbine
         msgs.extend(grid_messages(f, t_s if grid_t_s is None else grid_t_s, grid, rates))
     msgs.sort(key=lambda m: m[1])
     return write_bag(path, msgs, run_info=run_info, factory=f)
+
+
+# --------------------------------------------------------------------------- batch-runner outputs -> bag
+def _world_to_body(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate world vectors into the body frame of body->world quaternions (x, y, z, w)."""
+    u = -q_xyzw[:, :3]
+    w = q_xyzw[:, 3:4]
+    c1 = np.cross(u, v)
+    return v + 2 * w * c1 + 2 * np.cross(u, c1)
+
+
+def quad_log_to_series(d: Mapping) -> dict:
+    """The quadrotor batch runner's log columns (``quad.sim.LOG_COLUMNS``) as :func:`quad_messages` keys.
+
+    Velocities are world ENU in the log and body FLU in /quad/odometry (ROS convention): rotated here.
+    """
+    col = lambda *ks: np.column_stack([np.asarray(d[k], float) for k in ks])  # noqa: E731
+    q = col("qx", "qy", "qz", "qw")
+    qe = col("est_qx", "est_qy", "est_qz", "est_qw")
+    return {"pos_m": col("x_m", "y_m", "z_m"), "quat_xyzw": q,
+            "vel_body_m_s": _world_to_body(q, col("vx_m_s", "vy_m_s", "vz_m_s")),
+            "omega_body_rad_s": col("wx_rad_s", "wy_rad_s", "wz_rad_s"),
+            "ref_pos_m": col("ref_x_m", "ref_y_m", "ref_z_m"), "ref_vel_m_s": col("ref_vx_m_s", "ref_vy_m_s", "ref_vz_m_s"),
+            "ref_yaw_rad": np.asarray(d["ref_yaw_rad"], float),
+            "est_pos_m": col("est_x_m", "est_y_m", "est_z_m"), "est_quat_xyzw": qe,
+            "est_vel_body_m_s": _world_to_body(qe, col("est_vx_m_s", "est_vy_m_s", "est_vz_m_s")),
+            "throttle": col("u1", "u2", "u3", "u4"),
+            "rotor_omega_rad_s": col("rotor1_rad_s", "rotor2_rad_s", "rotor3_rad_s", "rotor4_rad_s"),
+            "battery_v": np.asarray(d["battery_v"], float), "battery_a": np.asarray(d["battery_a"], float),
+            "battery_frac": np.asarray(d["battery_soc"], float), "wind_m_s": col("wind_x_m_s", "wind_y_m_s", "wind_z_m_s")}
+
+
+def turbine_series_to_series(s: Mapping) -> tuple[dict, dict]:
+    """The turbine batch runner's channels (``turbine.sim.CHANNELS`` + grid channels) as
+    (:func:`turbine_messages` keys, :func:`grid_messages` names). Electrical power goes to
+    /grid/measurements ``p_grid_w`` (the runner's ``power_elec_w`` when it has no grid model)."""
+    w = {"wind_m_s": s["wind_m_s"], "rotor_speed_rad_s": s["rotor_speed_rad_s"], "gen_speed_rad_s": s["gen_speed_rad_s"],
+         "aero_torque_nm": s["aero_torque_nm"], "gen_torque_nm": s["gen_torque_nm"], "pitch_rad": s["pitch_rad"],
+         "thrust_n": s["thrust_n"], "tower_moment_nm": s["tower_base_moment_nm"]}
+    if "pitch_command_rad" in s:
+        w["pitch_cmd_rad"] = s["pitch_command_rad"]
+    if "torque_command_nm" in s:
+        w["gen_torque_cmd_nm"] = s["torque_command_nm"]
+    g = {k: s[k] for k in ("v_grid_pu", "q_grid_var", "i_rotor_pu") if k in s}
+    g["p_grid_w"] = s["p_grid_w"] if "p_grid_w" in s else s["power_elec_w"]
+    if "lvrt_ok" in s:
+        g["tripped"] = 1.0 - np.asarray(s["lvrt_ok"], float)
+    return w, g
+
+
+def write_runner_bag(path: str | Path, quad_log: Mapping | None = None, turbine_series: Mapping | None = None,
+                     run_info: dict | None = None, rates: Mapping | None = None) -> Path:
+    """Bag of batch-runner output (quad log columns and/or turbine channels) on the TOPICS.md topics.
+
+    ``rates``: per-topic decimation (Hz); by default every topic carries every logged sample, so
+    the bag holds exactly the runner's samples and its metrics equal the runner's.
+    """
+    f = MessageFactory()
+    every = {k: None for k in DEFAULT_RATES_HZ}
+    every.update(rates or {})
+    msgs = []
+    if quad_log is not None:
+        msgs.extend(quad_messages(f, quad_log["t_s"], quad_log_to_series(quad_log), every))
+    if turbine_series is not None:
+        w, g = turbine_series_to_series(turbine_series)
+        msgs.extend(turbine_messages(f, turbine_series["t_s"], w, every))
+        msgs.extend(grid_messages(f, turbine_series["t_s"], g, every))
+    msgs.sort(key=lambda m: m[1])
+    return write_bag(path, msgs, run_info=run_info, factory=f)

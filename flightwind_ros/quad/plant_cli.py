@@ -7,7 +7,6 @@ seed's payload (1.8 kg pump, 0.05 m CG offset) and the sensor noise figures.
 """
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 import sys

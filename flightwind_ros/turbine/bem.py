@@ -51,8 +51,10 @@ enough for cut-in to cut-out (TSR 0..20 step 0.5, pitch -5..35 deg step 1; ~1 s 
 """
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,6 +66,34 @@ from flightwind_ros.core.paths import config_path, resolve
 from flightwind_ros.turbine.airfoil import SMOOTHING_CHOICES, AirfoilSet
 
 log = logging.getLogger(__name__)
+
+BACKENDS = ("numba", "numpy")
+_SCALARS = (float, int, np.float64, np.float32, np.int64, np.int32)
+_numba_module = None            # flightwind_ros.turbine.bem_numba once imported, False if unavailable
+
+
+def _numba_kernels():
+    """The numba kernel module, or None (logged once) when numba cannot be imported."""
+    global _numba_module
+    if _numba_module is None:
+        try:
+            from flightwind_ros.turbine import bem_numba
+            _numba_module = bem_numba
+        except Exception as err:  # ImportError, or numba refusing this numpy version
+            log.warning("numba not usable (%s): the BEM uses its numpy reference path "
+                        "(~1.4 ms per solve instead of ~30 us)", err)
+            _numba_module = False
+    return _numba_module or None
+
+
+def default_backend() -> str:
+    """``$FLIGHTWIND_BEM_BACKEND`` if set, else ``"numba"`` when numba is importable, else ``"numpy"``."""
+    env = os.environ.get("FLIGHTWIND_BEM_BACKEND", "").strip().lower()
+    if env:
+        if env not in BACKENDS:
+            raise ConfigError("FLIGHTWIND_BEM_BACKEND", env, f"one of {BACKENDS}")
+        return env
+    return "numba" if importlib.util.find_spec("numba") is not None else "numpy"
 
 _AF_NAMES = ["Cylinder1", "Cylinder2", "DU40_A17", "DU35_A17", "DU30_A17", "DU25_A17", "DU21_A17",
              "NACA64_A17"]
@@ -239,7 +269,8 @@ class BEMResult:
 class BladeElementMomentum:
     """Steady BEM rotor (see module docstring for formulation and API)."""
 
-    def __init__(self, params: dict, blade: BladeTable, airfoils: AirfoilSet, source: str = ""):
+    def __init__(self, params: dict, blade: BladeTable, airfoils: AirfoilSet, source: str = "",
+                 backend: str | None = None):
         self.params = dict(params)
         self.blade = blade
         self.airfoils = airfoils
@@ -268,6 +299,34 @@ class BladeElementMomentum:
         else:
             self._w = blade.dr_m.copy()
         self._table_cache: dict = {}
+        self._kconst = None
+        self._az_cache: dict = {}
+        self.backend = default_backend() if backend is None else backend
+
+    # ------------------------------------------------------------------ backend
+    @property
+    def backend(self) -> str:
+        """``"numba"`` (compiled element kernels, default when importable) or ``"numpy"`` (reference).
+
+        Both solve the same equations with the same polar tables, brackets and tolerances; set
+        ``rotor.backend = "numpy"`` to use the vectorised reference. Asking for numba without it
+        installed logs a note and keeps numpy.
+        """
+        return self._backend
+
+    @backend.setter
+    def backend(self, name: str) -> None:
+        if name not in BACKENDS:
+            raise ConfigError("backend", name, f"one of {BACKENDS}")
+        if name == "numba" and _numba_kernels() is None:
+            name = "numpy"
+        self._backend = name
+
+    def _kernel_consts(self):
+        if self._kconst is None:
+            kern = _numba_kernels()
+            self._kconst = (kern, kern.pack(self))
+        return self._kconst
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -384,6 +443,27 @@ class BladeElementMomentum:
         ``rotating`` (broadcastable) False marks a parked rotor: no induction, undisturbed inflow
         (CCBlade's non-rotating case), which counts as converged.
         """
+        if self._backend == "numba":
+            return self._solve_elements_numba(vx, vy, theta, rotating)
+        return self._solve_elements_numpy(vx, vy, theta, rotating)
+
+    def _solve_elements_numba(self, vx, vy, theta, rotating=True):
+        kern, k = self._kernel_consts()
+        shape = np.broadcast_shapes(np.shape(vx), np.shape(vy), np.shape(theta))
+        flat = [np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), shape)).ravel()
+                for v in (vx, vy, theta)]
+        parked = np.ascontiguousarray(~np.broadcast_to(np.asarray(rotating, dtype=bool), shape)).ravel()
+        out = np.empty((kern.N_OUT, flat[0].size))
+        iters = kern.solve_elements(flat[0], flat[1], flat[2], parked, k["geom"], k["af"], k["tabs"],
+                                    k["prm"], k["flags"], out)
+        o = out.reshape((kern.N_OUT,) + shape)
+        return dict(np_n_m=o[kern.O_NP], tp_n_m=o[kern.O_TP], a=o[kern.O_A], ap=o[kern.O_AP],
+                    phi=o[kern.O_PHI], alpha=o[kern.O_ALPHA], cl=o[kern.O_CL], cd=o[kern.O_CD],
+                    F=o[kern.O_F], re=o[kern.O_RE], converged=o[kern.O_CONV] != 0.0,
+                    residual=o[kern.O_RESID], iterations=int(iters))
+
+    def _solve_elements_numpy(self, vx, vy, theta, rotating=True):
+        """Vectorised reference implementation of :meth:`_solve_elements`."""
         p = self.params
         shape = np.broadcast_shapes(vx.shape, vy.shape, theta.shape)
         vx = np.broadcast_to(vx, shape).ravel()
@@ -460,14 +540,32 @@ class BladeElementMomentum:
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"BEM input {name} is not finite: {arr[~np.isfinite(arr)][:3]}")
         az = self._sector_azimuths(float(yaw_rad))
-        vx, vy = self.inflow(wind[:, None], omega[:, None], az[None, :], float(yaw_rad))  # (N, S, E)
-        theta = self._twist[None, None, :] + pitch[:, None, None]
-        el = self._solve_elements(vx, vy, theta, (omega != 0.0)[:, None, None])
         cc = math.cos(self.precone_rad)
         scale = self.B / az.size
-        thrust = scale * np.einsum("nse,e->n", el["np_n_m"], self._w) * cc
-        torque = scale * np.einsum("nse,e->n", el["tp_n_m"], self._w * self._r) * cc
-        flap = np.einsum("nse,e->n", el["np_n_m"], self._w * self._r) / az.size
+        if self._backend == "numba":
+            kern, k = self._kernel_consts()
+            n, shape = wind.size, (wind.size, az.size, self._r.size)
+            ops = np.empty((n, 3))
+            ops[:, 0], ops[:, 1], ops[:, 2] = wind, omega, pitch
+            out = np.empty((kern.N_OUT, n * az.size * self._r.size))
+            sums = np.empty((n, kern.N_SUMS))
+            iters = kern.solve_points(ops, float(yaw_rad), az, k["geom"], k["af"], k["tabs"], k["prm"],
+                                      k["flags"], out, sums)
+            o = out.reshape((kern.N_OUT,) + shape)
+            el = dict(np_n_m=o[kern.O_NP], tp_n_m=o[kern.O_TP], a=o[kern.O_A], ap=o[kern.O_AP],
+                      phi=o[kern.O_PHI], alpha=o[kern.O_ALPHA], cl=o[kern.O_CL], cd=o[kern.O_CD],
+                      F=o[kern.O_F], re=o[kern.O_RE], converged=o[kern.O_CONV] != 0.0,
+                      residual=o[kern.O_RESID], iterations=int(iters))
+            thrust = scale * sums[:, kern.S_THRUST] * cc
+            torque = scale * sums[:, kern.S_TORQUE] * cc
+            flap = sums[:, kern.S_FLAP] / az.size
+        else:
+            vx, vy = self.inflow(wind[:, None], omega[:, None], az[None, :], float(yaw_rad))  # (N, S, E)
+            theta = self._twist[None, None, :] + pitch[:, None, None]
+            el = self._solve_elements_numpy(vx, vy, theta, (omega != 0.0)[:, None, None])
+            thrust = scale * np.einsum("nse,e->n", el["np_n_m"], self._w) * cc
+            torque = scale * np.einsum("nse,e->n", el["tp_n_m"], self._w * self._r) * cc
+            flap = np.einsum("nse,e->n", el["np_n_m"], self._w * self._r) / az.size
         power = torque * omega
         with np.errstate(divide="ignore", invalid="ignore"):
             q_a = 0.5 * self.rho * wind ** 2 * self.area_m2
@@ -484,6 +582,10 @@ class BladeElementMomentum:
 
     def solve(self, wind_m_s: float, omega_rad_s: float, pitch_rad: float, yaw_rad: float = 0.0) -> BEMResult:
         """Steady solution at one operating point (wind at hub height [m/s], rotor speed [rad/s], pitch [rad])."""
+        if (self._backend == "numba" and type(wind_m_s) in _SCALARS and type(omega_rad_s) in _SCALARS
+                and type(pitch_rad) in _SCALARS and type(yaw_rad) in _SCALARS
+                and math.isfinite(wind_m_s) and math.isfinite(omega_rad_s) and math.isfinite(pitch_rad)):
+            return self._solve_point_numba(float(wind_m_s), float(omega_rad_s), float(pitch_rad), float(yaw_rad))
         m = self.solve_many(wind_m_s, omega_rad_s, pitch_rad, yaw_rad)
         el = m["elements"]
         n_bad = int(m["n_unconverged"][0])
@@ -504,6 +606,46 @@ class BladeElementMomentum:
             azimuth_rad=m["azimuth_rad"], np_n_m=el["np_n_m"][0], tp_n_m=el["tp_n_m"][0], a=el["a"][0],
             ap=el["ap"][0], alpha_rad=el["alpha"][0], phi_rad=el["phi"][0], cl=el["cl"][0], cd=el["cd"][0],
             loss_factor=el["F"][0], reynolds=el["re"][0])
+
+    def _solve_point_numba(self, wind: float, omega: float, pitch: float, yaw: float) -> BEMResult:
+        """:meth:`solve` in one kernel call and Python-float post-processing (same formulas as solve_many)."""
+        kern, k = self._kernel_consts()
+        az = self._az_cache.get(yaw)
+        if az is None:
+            az = self._az_cache[yaw] = self._sector_azimuths(yaw)
+        n_s, n_e = az.size, self._r.size
+        out = np.empty((kern.N_OUT, n_s * n_e))
+        sums = np.empty((1, kern.N_SUMS))
+        iters = kern.solve_points(np.array(((wind, omega, pitch),)), yaw, az, k["geom"], k["af"], k["tabs"],
+                                  k["prm"], k["flags"], out, sums)
+        s_thrust, s_torque, s_flap, n_bad, max_res = sums[0].tolist()
+        n_bad = int(n_bad)
+        cc = math.cos(self.precone_rad)
+        scale = self.B / n_s
+        thrust = scale * s_thrust * cc
+        torque = scale * s_torque * cc
+        power = torque * omega
+        if wind > 0:
+            q_a = 0.5 * self.rho * wind ** 2 * self.area_m2
+            cp, ct, cq, tsr = power / (q_a * wind), thrust / q_a, torque / (q_a * self.radius_m), omega * self.radius_m / wind
+        else:
+            cp = ct = cq = math.nan
+            tsr = math.inf
+        if n_bad == 0:
+            msg = "converged"
+        elif wind <= 0 or omega < 0:
+            msg = (f"{n_bad} elements have no windmill-state BEM solution (wind {wind} m/s, "
+                   f"omega {omega} rad/s): loads at undisturbed inflow, no induction")
+        else:
+            msg = f"{n_bad} elements found no bracketed root: loads at undisturbed inflow"
+        o = out.reshape(kern.N_OUT, n_s, n_e)
+        return BEMResult(
+            wind_m_s=wind, omega_rad_s=omega, pitch_rad=pitch, yaw_rad=yaw, power_w=power, thrust_n=thrust,
+            torque_nm=torque, cp=cp, ct=ct, cq=cq, tsr=tsr, root_flap_moment_nm=s_flap / n_s,
+            converged=n_bad == 0, n_unconverged=n_bad, iterations=int(iters), max_residual=max_res,
+            message=msg, r_m=self._r.copy(), azimuth_rad=az.copy(), np_n_m=o[kern.O_NP], tp_n_m=o[kern.O_TP],
+            a=o[kern.O_A], ap=o[kern.O_AP], alpha_rad=o[kern.O_ALPHA], phi_rad=o[kern.O_PHI], cl=o[kern.O_CL],
+            cd=o[kern.O_CD], loss_factor=o[kern.O_F], reynolds=o[kern.O_RE])
 
     def cp_ct_table(self, tsr_grid, pitch_grid_rad, wind_m_s: float = 10.0) -> "AeroTable":
         """CP/CT/CQ on a TSR x pitch grid in one batched solve (rows = pitch, columns = TSR, as ROSCO)."""

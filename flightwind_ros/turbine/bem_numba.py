@@ -57,14 +57,8 @@ def _jit(fn):
 @_jit
 def _polar(alpha, row, tabs, a0_deg, inv_step):
     """(cl, cd) at ``alpha`` [rad] from the 0.02-deg tables (airfoil._lookup, element-wise)."""
-    x = alpha * (180.0 / math.pi) + 180.0
-    m = math.fmod(x, 360.0)                # numpy's float remainder (sign of the divisor)
-    if m != 0.0:
-        if m < 0.0:
-            m += 360.0
-    else:
-        m = 0.0
-    x = (m - 180.0 - a0_deg) * inv_step
+    # numba's float % follows Python's (sign of the divisor), as numpy's remainder does
+    x = ((alpha * (180.0 / math.pi) + 180.0) % 360.0 - 180.0 - a0_deg) * inv_step
     if not (x >= 0.0):
         return math.nan, math.nan
     n = tabs.shape[2]
