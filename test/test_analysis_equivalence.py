@@ -52,7 +52,13 @@ def test_turbine_bag_metrics_equal_runner_metrics(tmp_path):
 
     m = run_scenario(load_scenario(config_path("scenarios", "turbine_turbulent.yaml")), duration_s=60.0)
     series = m.pop("_series")
-    bag = write_runner_bag(tmp_path / "bag", turbine_series=series, run_info={"scenario": {"name": m["scenario"]}})
+    from flightwind_ros.turbine.sim import load_rotor
+    from flightwind_ros.turbine.turbine_params import load_turbine_params
+
+    rotor, _ = load_rotor(load_turbine_params(m["turbine_file"]))
+    info = {"scenario": {"name": m["scenario"]},
+            "nodes": {"turbine_plant": {"rotor_radius_m": rotor.radius_m, "rho_kg_m3": rotor.rho}}}
+    bag = write_runner_bag(tmp_path / "bag", turbine_series=series, run_info=info)
     got = analyze_bag(bag, tmp_path / "out", progress=False)["turbine"]
     assert got["source"].startswith("turbine_metrics")
     for key in ("power_elec_w", "power_aero_w", "cp_mean", "cp_at_mean_wind", "rotor_speed_rpm", "pitch_deg",

@@ -1,7 +1,11 @@
 """Steady BEM (flightwind_ros.turbine.bem) against CCBlade's NREL 5-MW test, published CP data and
 momentum theory."""
 import json
+import logging
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -10,6 +14,7 @@ import yaml
 from flightwind_ros.cli import main
 from flightwind_ros.core.params import ConfigError
 from flightwind_ros.core.paths import config_path
+from flightwind_ros.turbine import bem
 from flightwind_ros.turbine.bem import ROTOR_SCHEMA, BladeElementMomentum
 
 NREL = config_path("turbines", "nrel5mw")
@@ -305,3 +310,147 @@ def test_cli_surface(tmp_path, capsys):
     assert data.shape == (24, 6)
     assert (tmp_path / "cp_surface.png").stat().st_size > 1000
     assert (tmp_path / "Cp_Ct_Cq.txt").exists()
+
+
+# ---------------------------------------------------------------- backends: numba kernels vs numpy reference
+# A grid that crosses every branch: parked, still air, reversed wind and rotation, propeller brake,
+# deep stall, Buhl region, feathered, very high TSR (unconverged root cylinders included).
+GRID_WIND = [-5.0, 0.0, 3.0, 6.0, 11.4, 16.0, 25.0]
+GRID_RPM = [-5.0, 0.0, 2.0, 7.0, 12.1, 20.0]
+GRID_PITCH_DEG = [-8.0, 0.0, 4.0, 20.0, 90.0]
+LOAD_KEYS = ("power_w", "thrust_n", "torque_nm", "root_flap_moment_nm")
+ELEMENT_KEYS = ("np_n_m", "tp_n_m", "a", "ap", "phi", "alpha", "cl", "cd", "F", "re", "residual")
+
+
+def _grid():
+    w, o, p = np.meshgrid(GRID_WIND, np.array(GRID_RPM) * math.pi / 30.0, np.radians(GRID_PITCH_DEG),
+                          indexing="ij")
+    return w.ravel(), o.ravel(), p.ravel()
+
+
+def _both(rot, fn):
+    out = {}
+    for name in ("numpy", "numba"):
+        rot.backend = name
+        out[name] = fn()
+    rot.backend = "numba"
+    return out["numpy"], out["numba"]
+
+
+def test_default_backend_is_numba():
+    pytest.importorskip("numba")
+    assert BladeElementMomentum.from_config(None).backend == "numba"
+
+
+@pytest.mark.parametrize("cfg, overrides", [
+    ("rotor.yaml", {}),
+    ("rotor_ccblade.yaml", {}),
+    ("rotor.yaml", dict(shear_exponent=0.0, tilt_deg=0.0)),
+    ("rotor.yaml", dict(polar_smoothing="linear", integration="element")),
+    ("rotor.yaml", dict(tip_loss=False, hub_loss=True, wake_rotation=False, drag_in_induction=False)),
+    ("rotor.yaml", dict(hub_loss=False, high_induction=False, tolerance_rad=1e-6, max_iterations=8)),
+])
+@pytest.mark.parametrize("yaw_deg", [0.0, 25.0])
+def test_backends_agree_over_operating_grid(cfg, overrides, yaw_deg):
+    """Same loads (1e-8 relative), same convergence reporting and iteration count on the same inputs."""
+    pytest.importorskip("numba")
+    rot = BladeElementMomentum.from_config(NREL / cfg, overrides=overrides)
+    w, o, p = _grid()
+    ref, fast = _both(rot, lambda: rot.solve_many(w, o, p, math.radians(yaw_deg)))
+    for key in LOAD_KEYS:
+        np.testing.assert_allclose(fast[key], ref[key], rtol=1e-8, atol=1e-6, err_msg=key)
+    np.testing.assert_array_equal(fast["converged"], ref["converged"])
+    np.testing.assert_array_equal(fast["n_unconverged"], ref["n_unconverged"])
+    assert fast["iterations"] == ref["iterations"]
+    assert not ref["converged"].all() and ref["converged"].any()      # the grid exercises both outcomes
+    np.testing.assert_allclose(fast["max_residual"], ref["max_residual"], rtol=1e-6, atol=1e-12)
+    for key in ELEMENT_KEYS:
+        np.testing.assert_allclose(fast["elements"][key], ref["elements"][key], rtol=1e-8, atol=1e-9,
+                                   err_msg=key)
+    np.testing.assert_array_equal(fast["elements"]["converged"], ref["elements"]["converged"])
+
+
+@pytest.mark.parametrize("wind, rpm, pitch_deg, yaw_deg", [
+    (10.0, 11.44, 0.0, 0.0), (3.0, 14.0, -5.0, 0.0), (25.0, 12.1, 0.0, 10.0), (10.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 0.0, 0.0), (-5.0, 10.0, 0.0, 0.0), (10.0, -5.0, 0.0, 0.0), (5.0, 1.0, 0.0, -30.0),
+])
+def test_backends_agree_on_single_solve(rotor, wind, rpm, pitch_deg, yaw_deg):
+    """solve() (the one-call numba fast path) gives every BEMResult field as the numpy reference."""
+    pytest.importorskip("numba")
+    args = (wind, rpm * math.pi / 30.0, math.radians(pitch_deg), math.radians(yaw_deg))
+    ref, fast = _both(rotor, lambda: rotor.solve(*args))
+    for key in ("power_w", "thrust_n", "torque_nm", "root_flap_moment_nm", "cp", "ct", "cq", "tsr"):
+        a, b = getattr(ref, key), getattr(fast, key)
+        if math.isnan(a) or math.isinf(a):
+            assert repr(a) == repr(b), key
+        else:
+            assert b == pytest.approx(a, rel=1e-8, abs=1e-6), key
+    for key in ("converged", "n_unconverged", "iterations", "message", "wind_m_s", "omega_rad_s",
+                "pitch_rad", "yaw_rad"):
+        assert getattr(fast, key) == getattr(ref, key), key
+    for key in ("np_n_m", "tp_n_m", "a", "ap", "alpha_rad", "phi_rad", "cl", "cd", "loss_factor", "reynolds",
+                "r_m", "azimuth_rad"):
+        assert getattr(fast, key).shape == getattr(ref, key).shape, key
+        np.testing.assert_allclose(getattr(fast, key), getattr(ref, key), rtol=1e-8, atol=1e-9, err_msg=key)
+
+
+def test_backends_agree_on_element_solver(rotor):
+    """The (blades, elements) entry point used by the unsteady model (reset / quasi-steady step)."""
+    pytest.importorskip("numba")
+    az = np.array([0.0, 2.0, 4.0])[:, None]
+    for wind, omega, pitch in ((10.0, 1.2, 0.0), (4.0, 0.3, 0.1), (8.0, 0.0, 0.0)):
+        vx, vy = rotor.inflow(wind, omega, az)
+        theta = np.broadcast_to(rotor._twist + pitch, vx.shape)
+        ref, fast = _both(rotor, lambda: rotor._solve_elements(vx, vy, theta, omega != 0.0))
+        assert fast["iterations"] == ref["iterations"]
+        np.testing.assert_array_equal(fast["converged"], ref["converged"])
+        for key in ELEMENT_KEYS:
+            assert fast[key].shape == vx.shape
+            np.testing.assert_allclose(fast[key], ref[key], rtol=1e-8, atol=1e-9, err_msg=key)
+
+
+def test_missing_numba_falls_back_to_numpy(monkeypatch, caplog):
+    monkeypatch.setattr(bem, "_numba_module", None)
+    monkeypatch.setitem(sys.modules, "flightwind_ros.turbine.bem_numba", None)   # import now fails
+    with caplog.at_level(logging.WARNING, logger="flightwind_ros.turbine.bem"):
+        rot = BladeElementMomentum.from_config(None, overrides={"shear_exponent": 0.0, "tilt_deg": 0.0})
+        rot.backend = "numba"
+    assert rot.backend == "numpy"
+    assert "numpy reference path" in caplog.text
+    assert rot.solve(10.0, 1.2, 0.0).converged
+
+
+def test_backend_choice_is_validated(monkeypatch):
+    monkeypatch.setenv("FLIGHTWIND_BEM_BACKEND", "numpy")
+    assert BladeElementMomentum.from_config(None).backend == "numpy"
+    monkeypatch.setenv("FLIGHTWIND_BEM_BACKEND", "fortran")
+    with pytest.raises(ConfigError, match="FLIGHTWIND_BEM_BACKEND"):
+        BladeElementMomentum.from_config(None)
+    monkeypatch.delenv("FLIGHTWIND_BEM_BACKEND")
+    with pytest.raises(ConfigError, match="backend"):
+        BladeElementMomentum.from_config(None).backend = "cuda"
+
+
+def test_numba_kernels_work_without_a_writable_cache():
+    """Read-only install: numba finds no cache locator; the kernels compile uncached and still agree.
+
+    ``NUMBA_CACHE_LOCATOR_CLASSES=ZipCacheLocator`` leaves numba only a locator that never applies to a
+    plain source file, i.e. exactly the "no locator available" case of an unwritable tree and home.
+    """
+    pytest.importorskip("numba")
+    code = ("import math\n"
+            "from flightwind_ros.turbine.bem import BladeElementMomentum\n"
+            "r = BladeElementMomentum.from_config(None, overrides={'shear_exponent': 0.0, 'tilt_deg': 0.0})\n"
+            "assert r.backend == 'numba'\n"
+            "a = r.solve(10.0, 1.2, 0.0).power_w\n"
+            "r.backend = 'numpy'\n"
+            "b = r.solve(10.0, 1.2, 0.0).power_w\n"
+            "assert math.isclose(a, b, rel_tol=1e-8), (a, b)\n"
+            "from flightwind_ros.turbine import bem_numba\n"
+            "assert bem_numba.solve_points._cache.__class__.__name__ == 'NullCache'\n"
+            "print('ok', a)\n")
+    env = dict(os.environ, NUMBA_CACHE_LOCATOR_CLASSES="ZipCacheLocator")
+    env.pop("FLIGHTWIND_BEM_BACKEND", None)
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.startswith("ok")

@@ -67,3 +67,24 @@ def test_dip_metrics_pre_and_during():
     assert m["p_grid_w"]["pre"] == pytest.approx(4e6)
     assert m["p_grid_w"]["min"] == pytest.approx(1.2e6)
     assert m["p_recovery_s"] == pytest.approx(0.0, abs=0.002)
+
+
+def test_curve_and_limit_from_run_info():
+    from flightwind_ros.analysis import grid_analysis
+
+    info = {"nodes": {"grid_interface": {"lvrt.curve_time_s": [0.0, 0.625, 3.0],
+                                         "lvrt.curve_voltage_pu": [0.2, 0.2, 0.9], "lvrt.response_time_s": 0.06}}}
+    code = grid_analysis.grid_code(info)
+    assert code["curve"] == ((0.0, 0.2), (0.625, 0.2), (3.0, 0.9)) and code["response_limit_s"] == 0.06
+    assert grid_analysis.grid_code({})["curve"] == gm.GB_T_19963_LVRT
+    t, g = grid_run(duration_s=3.0, dt=0.001, dip_start=1.0, tau_iq=0.022)  # 90 % after 50.7 ms
+    g["t"] = t
+    strict = grid_analysis.criteria(grid_analysis.metrics(g, info))
+    loose = grid_analysis.criteria(grid_analysis.metrics(g, {}))
+    resp = lambda rows: next(r for r in rows if "response" in r["name"])  # noqa: E731
+    assert resp(loose)["passed"] and resp(loose)["limit"] == pytest.approx(75.0)
+    assert resp(strict)["passed"] and resp(strict)["limit"] == pytest.approx(60.0)
+    t2, g2 = grid_run(duration_s=3.0, dt=0.001, dip_start=1.0, tau_iq=0.03)  # 69 ms: passes 75, fails 60
+    g2["t"] = t2
+    assert resp(grid_analysis.criteria(grid_analysis.metrics(g2, {})))["passed"]
+    assert not resp(grid_analysis.criteria(grid_analysis.metrics(g2, info)))["passed"]

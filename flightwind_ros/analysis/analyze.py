@@ -94,7 +94,7 @@ def analyze_loaded(bag: BagData, out_dir: str | Path, title: str | None = None) 
     if "grid" in bag.systems:
         log.info("grid metrics")
         sig = grid_analysis.extract(bag)
-        m = grid_analysis.metrics(sig)
+        m = grid_analysis.metrics(sig, bag.run_info)
         c = grid_analysis.criteria(m)
         figs = grid_analysis.figures(sig, m, fig_dir)
         result["grid"] = m

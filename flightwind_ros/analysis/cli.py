@@ -108,7 +108,7 @@ def _replay(args) -> int:
         return 2
     try:
         return bag_replay.replay(args.bag, rate=args.rate, topics=args.topics, loop=args.loop,
-                                 publish_clock=not args.no_clock)
+                                 publish_clock=not args.no_clock, wait_subscribers=args.wait_subscribers)
     except BagError as exc:
         return _bag_error(exc)
 
@@ -152,4 +152,6 @@ def register(sub, groups) -> None:
     p.add_argument("--topics", nargs="+", default=None, help="topics to publish (default: all)")
     p.add_argument("--loop", action="store_true", help="start again at the end")
     p.add_argument("--no-clock", action="store_true", help="do not publish /clock")
+    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+                   help="start once N subscriptions have matched the publishers (at most 10 s)")
     p.set_defaults(func=_replay)

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import grid_metrics, plots, spectra
 from .bag_reader import BagData
-from .signals import criterion
+from .signals import criterion, find_key
 
 WAVEFORM_COLUMNS = ("i_a_pu", "i_a_a", "i_grid_a_pu", "i_stator_a_pu", "i_rotor_a_pu")
 PQVI = ("v_rms_pu", "v_grid_pu", "p_grid_w", "q_grid_var", "p_stator_w", "q_stator_var", "i_rotor_pu", "i_q_pu",
@@ -33,10 +33,24 @@ def extract(bag: BagData) -> dict:
     return out
 
 
-def metrics(sig: dict) -> dict:
+def grid_code(run_info: dict) -> dict:
+    """The LVRT curve and response-time limit the run was configured with (``lvrt.curve_time_s``,
+    ``lvrt.curve_voltage_pu``, ``lvrt.response_time_s`` in /flightwind/run_info), else GB/T 19963-2011."""
+    ts = find_key(run_info, ("curve_time_s",), lists=True)
+    vs = find_key(run_info, ("curve_voltage_pu",), lists=True)
+    rt = find_key(run_info, ("response_time_s",))
+    if isinstance(ts, list) and isinstance(vs, list) and len(ts) == len(vs) >= 2:
+        return {"curve": tuple(zip(map(float, ts), map(float, vs))), "name": "the run's LVRT curve (run_info)",
+                "response_limit_s": float(rt) if rt else grid_metrics.IQ_RESPONSE_LIMIT_S}
+    return {"curve": grid_metrics.GB_T_19963_LVRT, "name": "GB/T 19963-2011",
+            "response_limit_s": float(rt) if rt else grid_metrics.IQ_RESPONSE_LIMIT_S}
+
+
+def metrics(sig: dict, run_info: dict | None = None) -> dict:
     """Dips (P, Q, V, I before/during/after), LVRT timeline, reactive-current response, THD."""
     if not sig:
         return {}
+    code = grid_code(run_info or {})
     t = sig["t"]
     vname = "v_rms_pu" if "v_rms_pu" in sig else ("v_grid_pu" if "v_grid_pu" in sig else None)
     m: dict = {"signals": sorted(k for k in sig if k != "t")}
@@ -52,10 +66,11 @@ def metrics(sig: dict) -> dict:
             tripped = sig["tripped"]
         elif "connected" in sig:
             tripped = 1.0 - np.asarray(sig["connected"], float)
-        timeline = grid_metrics.lvrt_timeline(t, v, dips, tripped)
+        timeline = grid_metrics.lvrt_timeline(t, v, dips, tripped, code["curve"])
         m["lvrt"] = {k: timeline[k] for k in ("trip_recorded", "compliant", "below_curve_s", "curve")
                      if k in timeline}
-        m["lvrt"]["grid_code"] = "GB/T 19963-2011"
+        m["lvrt"]["grid_code"] = code["name"]
+        m["lvrt"]["response_limit_s"] = code["response_limit_s"]
         if "violations" in timeline:
             m["lvrt"]["violations"] = timeline["violations"]
             m["lvrt"]["first_violation_s"] = timeline["first_violation_s"]
@@ -64,7 +79,8 @@ def metrics(sig: dict) -> dict:
         for d in dips:
             dm = grid_metrics.dip_metrics(t, cols, d)
             if "i_q_pu" in sig:
-                dm["reactive_current"] = grid_metrics.reactive_current_response(t, v, sig["i_q_pu"], d)
+                dm["reactive_current"] = grid_metrics.reactive_current_response(
+                    t, v, sig["i_q_pu"], d, limit_s=code["response_limit_s"])
             m["dips"].append(dm)
         m["_dips"] = dips
     wave = next((c for c in WAVEFORM_COLUMNS if c in sig), None)
@@ -87,23 +103,24 @@ def criteria(m: dict) -> list[dict]:
         if lv.get("compliant") is None:
             rows.append(criterion("LVRT ride-through", float("nan"), float("nan"), None,
                                   "no trip signal recorded: ride-through not verifiable", "",
-                                  "GB/T 19963-2011 LVRT curve"))
+                                  f"{lv['grid_code']} LVRT curve"))
         else:
             rows.append(criterion("LVRT ride-through (trips above the curve)", lv.get("violations", 0), 0, lv["compliant"],
                                   "stayed connected above the LVRT curve" if lv["compliant"]
                                   else "tripped while the voltage was above the LVRT curve", "trips",
-                                  "GB/T 19963-2011 LVRT curve"))
+                                  f"{lv['grid_code']} LVRT curve"))
         for i, d in enumerate(m["dips"]):
             rc = d.get("reactive_current")
             if not rc or rc["iq_required_pu"] <= 0:
                 continue
             rt = rc["response_time_s"]
-            ok = bool(np.isfinite(rt) and rt <= grid_metrics.IQ_RESPONSE_LIMIT_S)
+            lim = rc["limit_s"]
+            ok = bool(np.isfinite(rt) and rt <= lim)
             rows.append(criterion(f"dip {i + 1}: reactive current response", 1e3 * rt if np.isfinite(rt) else rt,
-                                  1e3 * grid_metrics.IQ_RESPONSE_LIMIT_S, ok,
+                                  1e3 * lim, ok,
                                   "reactive current reached 90 % of 1.5(0.9-U) in time" if ok
                                   else "reactive current too slow or too small: raise the q-axis current-loop bandwidth",
-                                  "ms", "GB/T 19963-2011: Iq >= 1.5 (0.9 - Ut) In within 75 ms"))
+                                  "ms", f"Iq >= 1.5 (0.9 - Ut) In (GB/T 19963-2011) within {1e3 * lim:.0f} ms"))
             ok2 = rc["iq_mean_pu"] >= 0.9 * rc["iq_required_pu"]
             rows.append(criterion(f"dip {i + 1}: reactive current level", rc["iq_mean_pu"], 0.9 * rc["iq_required_pu"], ok2,
                                   "enough capacitive current injected" if ok2 else "reactive current below the requirement",
@@ -121,7 +138,7 @@ def figures(sig: dict, m: dict, out_dir: Path) -> list[tuple[str, Path]]:
 
     def panels(sel):
         ps = [{"ylabel": "voltage [pu]", "lines": [((t[sel], sig[m["voltage_signal"]][sel]), "grid voltage (RMS)"),
-                                                  ((t[sel], tl["v_required_pu"][sel]), "LVRT curve (GB/T 19963)",
+                                                  ((t[sel], tl["v_required_pu"][sel]), f"LVRT curve ({m['lvrt']['grid_code']})",
                                                    {"color": "C3", "ls": "--"})]}]
         pq = []
         if "p_grid_w" in sig:

@@ -82,7 +82,8 @@ def iq_required_pu(v_pu, gain: float = IQ_GAIN, knee_pu: float = DIP_THRESHOLD_P
 
 
 def reactive_current_response(t_s, v_pu, iq_pu, dip: Dip, fraction: float = 0.9,
-                              gain: float = IQ_GAIN, knee_pu: float = DIP_THRESHOLD_PU) -> dict:
+                              gain: float = IQ_GAIN, knee_pu: float = DIP_THRESHOLD_PU,
+                              limit_s: float = IQ_RESPONSE_LIMIT_S) -> dict:
     """Response of the reactive current to ``dip``: required I_q, achieved I_q and response time.
 
     Response time = first time after the dip start at which ``iq_pu`` reaches ``fraction`` of the
@@ -95,14 +96,14 @@ def reactive_current_response(t_s, v_pu, iq_pu, dip: Dip, fraction: float = 0.9,
     ts, iqs = t[seg], iq[seg]
     if req <= 0:
         return {"iq_required_pu": req, "iq_mean_pu": float(np.nanmean(iqs)), "response_time_s": 0.0,
-                "compliant": True}
+                "limit_s": limit_s, "compliant": True}
     hit = np.flatnonzero(iqs >= fraction * req)
     rt = float(ts[hit[0]] - dip.t_start) if hit.size else float("nan")
     # the steady part: after the response, until the dip ends
     steady = iqs[hit[0]:] if hit.size else iqs
     return {"iq_required_pu": req, "iq_mean_pu": float(np.nanmean(steady)), "iq_max_pu": float(np.nanmax(iqs)),
-            "response_time_s": rt, "limit_s": IQ_RESPONSE_LIMIT_S,
-            "compliant": bool(np.isfinite(rt) and rt <= IQ_RESPONSE_LIMIT_S
+            "response_time_s": rt, "limit_s": limit_s,
+            "compliant": bool(np.isfinite(rt) and rt <= limit_s
                               and np.nanmean(steady) >= fraction * req)}
 
 

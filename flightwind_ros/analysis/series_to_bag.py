@@ -326,10 +326,9 @@ def turbine_series_to_series(s: Mapping) -> tuple[dict, dict]:
         w["pitch_cmd_rad"] = s["pitch_command_rad"]
     if "torque_command_nm" in s:
         w["gen_torque_cmd_nm"] = s["torque_command_nm"]
-    g = {k: s[k] for k in ("v_grid_pu", "q_grid_var", "i_rotor_pu") if k in s}
+    g = {k: s[k] for k in ("v_grid_pu", "v_rms_pu", "q_grid_var", "i_rotor_pu", "i_q_pu", "v_dc_v",
+                           "crowbar_on", "lvrt_active", "tripped") if k in s}
     g["p_grid_w"] = s["p_grid_w"] if "p_grid_w" in s else s["power_elec_w"]
-    if "lvrt_ok" in s:
-        g["tripped"] = 1.0 - np.asarray(s["lvrt_ok"], float)
     return w, g
 
 

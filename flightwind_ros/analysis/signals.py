@@ -34,15 +34,20 @@ def interp(t_from, x_from, t_to) -> np.ndarray:
     return np.interp(t_to, t_from, np.asarray(x_from, float), left=np.nan, right=np.nan)
 
 
-def find_key(tree: Any, names: Iterable[str]) -> Any:
-    """First value stored under any of ``names`` anywhere in a nested dict/list (None if absent)."""
+def find_key(tree: Any, names: Iterable[str], lists: bool = False) -> Any:
+    """First value stored under any of ``names`` anywhere in a nested dict/list (None if absent).
+
+    Scalars only, or also lists with ``lists=True``; dotted names (``lvrt.curve_time_s``) also match
+    the last part of a key written dotted in the tree."""
     names = set(names)
     stack = [tree]
     while stack:
         node = stack.pop(0)
         if isinstance(node, dict):
             for k, v in node.items():
-                if k in names and not isinstance(v, (dict, list)):
+                key = str(k)
+                hit = key in names or key.rsplit(".", 1)[-1] in names
+                if hit and not isinstance(v, dict) and (lists or not isinstance(v, list)):
                     return v
             stack.extend(node.values())
         elif isinstance(node, list):

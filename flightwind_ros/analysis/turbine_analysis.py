@@ -26,7 +26,8 @@ from .signals import criterion, find_key, hold, stats
 log = logging.getLogger("flightwind.analysis")
 
 RHO_DEFAULT = 1.225
-R_DEFAULT = 63.0           # NREL 5-MW tip radius, m
+TIP_RADIUS_DEFAULT = 63.0  # NREL 5-MW tip radius, m
+PRECONE_DEFAULT_DEG = 2.5  # NREL 5-MW precone
 RATED_RPM_DEFAULT = 12.1   # NREL 5-MW rated rotor speed
 PITCH_RATE_LIMIT_DEG_S = 8.0  # NREL 5-MW actuator limit (Jonkman 2009, table 7-1)
 OVERSPEED_FACTOR = 1.15
@@ -78,13 +79,25 @@ def extract(bag: BagData) -> dict:
 
 
 def _params(bag: BagData) -> dict:
+    """Rotor radius and air density for CP, from /flightwind/run_info (NREL 5-MW defaults otherwise).
+
+    The radius is the swept radius R = R_tip cos(precone), the one the BEM model's coefficients and the
+    batch runner use: ``rotor_radius_m`` if the run states it, else ``tip_radius_m`` and ``precone_deg``.
+    """
     ri = bag.run_info
-    r = find_key(ri, ("rotor_radius_m", "tip_radius_m", "radius_m"))
+    r = find_key(ri, ("rotor_radius_m", "swept_radius_m"))
+    source = "run_info"
+    if r is None:
+        tip = find_key(ri, ("tip_radius_m",))
+        cone = find_key(ri, ("precone_deg",))
+        source = "run_info" if tip is not None else "NREL 5-MW default"
+        tip = float(tip) if tip is not None else TIP_RADIUS_DEFAULT
+        cone = float(cone) if cone is not None else PRECONE_DEFAULT_DEG
+        r = tip * math.cos(math.radians(cone))
     rho = find_key(ri, ("air_density_kg_m3", "rho_kg_m3"))
     rated = find_key(ri, ("rated_rotor_speed_rpm", "rated_rpm"))
-    return {"rotor_radius_m": float(r) if r else R_DEFAULT, "air_density_kg_m3": float(rho) if rho else RHO_DEFAULT,
-            "rated_rotor_rpm": float(rated) if rated else RATED_RPM_DEFAULT,
-            "from_run_info": bool(r)}
+    return {"rotor_radius_m": float(r), "air_density_kg_m3": float(rho) if rho else RHO_DEFAULT,
+            "rated_rotor_rpm": float(rated) if rated else RATED_RPM_DEFAULT, "radius_source": source}
 
 
 def _windows_mean(t, x, window_s=600.0) -> dict:

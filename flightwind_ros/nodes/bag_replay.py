@@ -37,41 +37,58 @@ def message_class(msgtype: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
+def _topic_types(bag, topics) -> dict:
+    """{topic: msgtype} of the bag (one pass over the raw records, nothing decoded)."""
+    out = {}
+    for topic, msgtype, *_ in open_messages(bag, topics)["messages"]:
+        out.setdefault(topic, msgtype)
+    return out
+
+
 def replay(bag, rate: float = 1.0, topics=None, loop: bool = False, publish_clock: bool = True,
-           start_delay_s: float = 0.5) -> int:
-    """Publish ``bag``; returns 0 (exit code). Raises BagError for a path that is not a bag."""
+           start_delay_s: float = 0.5, wait_subscribers: int = 0, wait_timeout_s: float = 10.0) -> int:
+    """Publish ``bag``; returns 0 (exit code). Raises BagError for a path that is not a bag.
+
+    Publishers for every topic are created first; playback starts after ``start_delay_s`` or, with
+    ``wait_subscribers`` > 0, once that many subscriptions have matched them (at most ``wait_timeout_s``).
+    """
     if not rate > 0:
         print(f"flightwind: --rate {rate!r}: must be > 0", file=sys.stderr)
         return 2
-    open_messages(bag, topics)  # fail early (BagError) before starting ROS
+    types = _topic_types(bag, topics)  # also fails early (BagError) before ROS starts
     from rosgraph_msgs.msg import Clock
 
     rclpy.init()
     node = rclpy.create_node("bag_replay")
     pubs = {}
+    for topic, msgtype in types.items():
+        if topic == "/clock":
+            continue
+        try:
+            cls = message_class(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            log.warning("%s: message type %s not available in this ROS installation; skipped", topic, msgtype)
+            pubs[topic] = None
+            continue
+        pubs[topic] = node.create_publisher(cls, topic, LATCHED_QOS if topic in LATCHED_TOPICS else STREAM_QOS)
     clock_pub = node.create_publisher(Clock, "/clock", 10) if publish_clock else None
     sent = 0
     try:
-        time.sleep(start_delay_s)  # let subscribers discover us
+        if wait_subscribers > 0:
+            deadline = time.monotonic() + wait_timeout_s
+            allp = [p for p in pubs.values() if p is not None] + ([clock_pub] if clock_pub else [])
+            while sum(p.get_subscription_count() for p in allp) < wait_subscribers and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.2)  # matched: give the reliable handshakes a moment
+        else:
+            time.sleep(start_delay_s)  # let subscribers discover us
         while True:
             src = open_messages(bag, topics)
             first_ns = None
             wall0 = time.monotonic()
             last_clock = -1
             for topic, msgtype, log_ns, raw, _ in src["messages"]:
-                if topic == "/clock":
-                    continue
-                if topic not in pubs:
-                    try:
-                        cls = message_class(msgtype)
-                    except (ImportError, AttributeError, ValueError):
-                        log.warning("%s: message type %s not available in this ROS installation; skipped",
-                                    topic, msgtype)
-                        pubs[topic] = None
-                        continue
-                    qos = LATCHED_QOS if topic in LATCHED_TOPICS else STREAM_QOS
-                    pubs[topic] = node.create_publisher(cls, topic, qos)
-                pub = pubs[topic]
+                pub = pubs.get(topic)
                 if pub is None:
                     continue
                 if topic not in LATCHED_TOPICS or log_ns > 0:
@@ -108,10 +125,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=1.0)
     ap.add_argument("--topics", nargs="+", default=None)
     ap.add_argument("--loop", action="store_true")
+    ap.add_argument("--wait-subscribers", type=int, default=0,
+                    help="start once this many subscriptions matched the publishers (at most 10 s)")
     args, _ = ap.parse_known_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(name)s] %(levelname)s: %(message)s", stream=sys.stderr)
     try:
-        return replay(args.bag, args.rate, args.topics, args.loop)
+        return replay(args.bag, args.rate, args.topics, args.loop, wait_subscribers=args.wait_subscribers)
     except BagError as exc:
         print(f"bag_replay: {exc}", file=sys.stderr)
         return 2

@@ -42,7 +42,7 @@ from flightwind_ros.core.params import Param, ParamSchema
 
 ESTIMATOR_SCHEMA = ParamSchema("estimator", [
     Param("enabled", False, "feed the controller the estimate (true) or the true state (false)"),
-    Param("attitude_tau_s", 1.0, "complementary-filter time constant tau (alpha = tau/(tau+Ts); seed 0.5-2 s)",
+    Param("attitude_tau_s", 2.0, "complementary-filter time constant tau (alpha = tau/(tau+Ts); seed 0.5-2 s)",
           "s", min=0.0, min_exclusive=True),
     Param("heading_tau_s", 5.0, "time constant of the magnetometer heading correction", "s",
           min=0.0, min_exclusive=True),
@@ -124,7 +124,9 @@ class ComplementaryAttitude:
         ``velocity_correction_accel`` c (world x, y; the GPS velocity corrections of the position
         filter spread in time) the kinematic acceleration is the IMU's own world acceleration
         R f − g e3 plus c, so f − Rᵀ a = Rᵀ (g e3 − c) exactly. Otherwise only the centripetal term
-        ω × v_b (from ``v_world``) is removed, which is right in a coordinated turn only."""
+        ω × v_b (from ``v_world``) is removed, which is right in a coordinated turn only.
+        (With ``velocity_correction_accel`` the blend compares f with f + Rᵀ c directly, which also
+        corrects heading whenever the vehicle accelerates horizontally.)"""
         dt = self.dt_s
         b = self.bias
         wx, wy, wz = gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2]
@@ -143,11 +145,16 @@ class ComplementaryAttitude:
                               qw * dz + qx * dy - qy * dx + qz * c)
         # accelerometer tilt correction
         fx, fy, fz = accel
+        px = py = pz = None
         if velocity_correction_accel is not None:
-            ax, ay, az = -velocity_correction_accel[0], -velocity_correction_accel[1], self.g
-            fx = (1 - 2 * (qy * qy + qz * qz)) * ax + 2 * (qx * qy + qw * qz) * ay + 2 * (qx * qz - qw * qy) * az
-            fy = 2 * (qx * qy - qw * qz) * ax + (1 - 2 * (qx * qx + qz * qz)) * ay + 2 * (qy * qz + qw * qx) * az
-            fz = 2 * (qx * qz + qw * qy) * ax + 2 * (qy * qz - qw * qx) * ay + (1 - 2 * (qx * qx + qy * qy)) * az
+            # world reference of the specific force: R f + c (the IMU's world acceleration corrected by GPS);
+            # predicted body vector Rᵀ (R f + c) = f + Rᵀ c, measured f. Their rotation fixes the tilt and,
+            # while the vehicle accelerates horizontally, the heading.
+            cx, cy = velocity_correction_accel[0], velocity_correction_accel[1]
+            px, py, pz = fx, fy, fz
+            fx += (1 - 2 * (qy * qy + qz * qz)) * cx + 2 * (qx * qy + qw * qz) * cy
+            fy += 2 * (qx * qy - qw * qz) * cx + (1 - 2 * (qx * qx + qz * qz)) * cy
+            fz += 2 * (qx * qz + qw * qy) * cx + 2 * (qy * qz - qw * qx) * cy
         elif self.centripetal:
             vx, vy, vz = v_world
             # v_body = Rᵀ v
@@ -162,12 +169,21 @@ class ComplementaryAttitude:
             fz -= wx * by - wy * bx
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         self.accel_used = False
-        if fn > 1e-6 and abs(fn - self.g) < self.gate:
+        if px is not None:
+            pn = math.sqrt(px * px + py * py + pz * pz)
+            ok = fn > 1e-6 and pn > 1e-6
+        else:
+            ok = fn > 1e-6 and abs(fn - self.g) < self.gate
+        if ok:
             mx, my, mz = fx / fn, fy / fn, fz / fn
-            # predicted gravity direction in body: Rᵀ e3
-            gx = 2 * (qx * qz - qw * qy)
-            gy = 2 * (qy * qz + qw * qx)
-            gz = 1 - 2 * (qx * qx + qy * qy)
+            if px is not None:
+                gx, gy, gz = mx, my, mz           # predicted: f + Rᵀ c
+                mx, my, mz = px / pn, py / pn, pz / pn   # measured: f
+            else:
+                # predicted gravity direction in body: Rᵀ e3
+                gx = 2 * (qx * qz - qw * qy)
+                gy = 2 * (qy * qz + qw * qx)
+                gz = 1 - 2 * (qx * qx + qy * qy)
             ex, ey, ez = my * gz - mz * gy, mz * gx - mx * gz, mx * gy - my * gx   # v_meas × v_pred
             sn = math.sqrt(ex * ex + ey * ey + ez * ez)
             if sn > 1e-12:

@@ -12,10 +12,17 @@ equations reduce to one residual in the inflow angle phi per element,
 with kappa = sigma' c_n / (4 F sin^2 phi), kappa' = sigma' c_t / (4 F sin phi cos phi),
 sigma' = B c / (2 pi r), lambda_r = V_y / V_x, a = kappa/(1 + kappa) (momentum, kappa <= 2/3) or
 Buhl's (2005, NREL/TP-500-36834) empirical high-induction correction, a' = kappa'/(1 - kappa').
-The root is bracketed in (0, pi/2] (else (-pi/4, 0), else (pi/2, pi)) and found by a vectorised
-Anderson-Bjorck regula falsi (bracket kept at every step, so it always converges); an element with no
-sign change in any bracket is *reported* as unconverged (``res.converged`` False, loads evaluated
-at the undisturbed inflow) rather than returning a silent wrong value.
+The root is bracketed in (0, pi/2] (else (-pi/4, 0), else (pi/2, pi)) and found by Chandrupatla's
+(1997) method (inverse quadratic interpolation with bisection fall-back; bracket kept at every step,
+so it always converges); an element with no sign change in any bracket is *reported* as unconverged
+(``res.converged`` False, loads evaluated at the undisturbed inflow) rather than returning a silent
+wrong value.
+
+Backends: ``rotor.backend = "numba"`` (default when numba is importable; ``bem_numba.py``, the
+same equations, polar tables, brackets and root finder element by element in compiled loops,
+~30 us per 1-sector solve) or ``"numpy"`` (the vectorised reference below, ~1.4 ms per isolated
+solve). ``$FLIGHTWIND_BEM_BACKEND`` overrides the default. Both agree to ~1e-12 relative
+(``test/test_bem.py``).
 
 Switches: Prandtl tip loss, Prandtl hub loss (Ning's form, hub factor B/2 (r - Rhub)/(Rhub |sin phi|)),
 wake rotation (a' = 0 when off), drag in the induction equations (drag is always in the loads),
@@ -51,6 +58,7 @@ enough for cut-in to cut-out (TSR 0..20 step 0.5, pitch -5..35 deg step 1; ~1 s 
 """
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import logging
 import math
@@ -77,8 +85,7 @@ def _numba_kernels():
     global _numba_module
     if _numba_module is None:
         try:
-            from flightwind_ros.turbine import bem_numba
-            _numba_module = bem_numba
+            _numba_module = importlib.import_module("flightwind_ros.turbine.bem_numba")
         except Exception as err:  # ImportError, or numba refusing this numpy version
             log.warning("numba not usable (%s): the BEM uses its numpy reference path "
                         "(~1.4 ms per solve instead of ~30 us)", err)
@@ -355,9 +362,12 @@ class BladeElementMomentum:
         return cls(params, blade, airfoils, src)
 
     # ------------------------------------------------------------------ inflow
-    def _sector_azimuths(self, yaw_rad: float) -> np.ndarray:
+    def _sector_count(self, yaw_rad: float) -> int:
         symmetric = self.tilt_rad == 0.0 and yaw_rad == 0.0 and self.shear_exponent == 0.0
-        n = 1 if symmetric else max(4, self.params["sectors"])
+        return 1 if symmetric else max(4, self.params["sectors"])
+
+    def _sector_azimuths(self, yaw_rad: float) -> np.ndarray:
+        n = self._sector_count(yaw_rad)
         return 2.0 * math.pi * np.arange(n) / n
 
     def inflow(self, wind, omega, azimuth, yaw_rad=0.0):
@@ -584,7 +594,8 @@ class BladeElementMomentum:
         """Steady solution at one operating point (wind at hub height [m/s], rotor speed [rad/s], pitch [rad])."""
         if (self._backend == "numba" and type(wind_m_s) in _SCALARS and type(omega_rad_s) in _SCALARS
                 and type(pitch_rad) in _SCALARS and type(yaw_rad) in _SCALARS
-                and math.isfinite(wind_m_s) and math.isfinite(omega_rad_s) and math.isfinite(pitch_rad)):
+                and math.isfinite(wind_m_s) and math.isfinite(omega_rad_s) and math.isfinite(pitch_rad)
+                and math.isfinite(yaw_rad)):
             return self._solve_point_numba(float(wind_m_s), float(omega_rad_s), float(pitch_rad), float(yaw_rad))
         m = self.solve_many(wind_m_s, omega_rad_s, pitch_rad, yaw_rad)
         el = m["elements"]
@@ -610,9 +621,10 @@ class BladeElementMomentum:
     def _solve_point_numba(self, wind: float, omega: float, pitch: float, yaw: float) -> BEMResult:
         """:meth:`solve` in one kernel call and Python-float post-processing (same formulas as solve_many)."""
         kern, k = self._kernel_consts()
-        az = self._az_cache.get(yaw)
+        n_s = self._sector_count(yaw)
+        az = self._az_cache.get(n_s)
         if az is None:
-            az = self._az_cache[yaw] = self._sector_azimuths(yaw)
+            az = self._az_cache[n_s] = self._sector_azimuths(yaw)
         n_s, n_e = az.size, self._r.size
         out = np.empty((kern.N_OUT, n_s * n_e))
         sums = np.empty((1, kern.N_SUMS))

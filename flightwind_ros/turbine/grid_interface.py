@@ -69,8 +69,10 @@ SIM_PARAMS = [
           max=1e7),
     Param("control.stator_q_ref_pu", 0.0, "stator reactive power reference in normal operation (gen conv.)", "pu",
           min=-0.5, max=0.5),
-    Param("sim.speed_bin_pu", 2e-4, "rotor-speed quantisation of the cached discrete matrices", "pu",
-          min=1e-6, max=1e-2),
+    Param("sim.speed_bin_pu", 0.02, "node spacing of the rotor-speed grid on which the discrete matrices are "
+          "cached and interpolated (cubic)", "pu", min=1e-4, max=0.1),
+    Param("sim.speed_interpolation", "cubic", "discrete matrices between speed nodes: 4-point cubic interpolation, "
+          "or exact (expm at every new speed; slow reference)", choices=("cubic", "exact")),
     Param("sim.fast_mode", True, "lift the sampled linear model over whole steps when nothing nonlinear happens"),
     Param("sim.settle_s", 0.3, "time after a detailed-mode event before fast mode resumes", "s", min=0.0, max=10.0),
 ]
@@ -104,6 +106,74 @@ class _Sampled:
     dt: np.ndarray
 
 
+def _lagrange4(u: float):
+    """Weights of the cubic through nodes -1, 0, 1, 2 at u in [0, 1)."""
+    um, u1, u2 = u + 1.0, u - 1.0, u - 2.0
+    return (-u * u1 * u2 / 6.0, um * u1 * u2 / 2.0, -um * u * u2 / 2.0, um * u * u1 / 6.0)
+
+
+class SpeedTable:
+    """A matrix-valued smooth function of rotor speed ``f(omega_r_pu)``, cached on a uniform grid.
+
+    Between the nodes ``k h`` and ``(k+1) h`` it is the cubic through the four nodes ``k-1 .. k+2``
+    (4-point Lagrange). Interpolation error ``|e| <= (9/16) h^4 max|d4f/dw4| / 4!``, largest at the
+    interval midpoint (the maximum of the node polynomial on the central interval). Every interval
+    is checked when first used: the exact value at its midpoint is computed and the relative error
+    (to ``max(1, max|f|)``) is kept in ``max_midpoint_error`` (above ``tolerance``: a warning).
+    ``exact=True`` evaluates ``f`` at every new speed instead (slow reference).
+    The discrete DFIG/network/controller matrices are analytic in speed (``A = A0 + w A1``), so a
+    coarse grid suffices: with h = 0.02 pu the measured error is ~1e-11 (``test_speed_table_error``).
+    """
+
+    def __init__(self, func, h: float, exact: bool = False, tolerance: float = 1e-8):
+        self.func, self.h, self.exact, self.tolerance = func, h, exact, tolerance
+        self._nodes: dict = {}
+        self._stacks: dict = {}
+        self._memo_w = None
+        self._memo = None
+        self.shape = None
+        self.max_midpoint_error = 0.0
+        self.evaluations = 0
+
+    def _eval(self, w: float) -> np.ndarray:
+        self.evaluations += 1
+        v = np.asarray(self.func(w), float)
+        self.shape = v.shape
+        return v
+
+    def _stack(self, k: int) -> np.ndarray:
+        st = self._stacks.get(k)
+        if st is None:
+            rows = []
+            for j in (k - 1, k, k + 1, k + 2):
+                nd = self._nodes.get(j)
+                if nd is None:
+                    nd = self._nodes[j] = self._eval(j * self.h).ravel()
+                rows.append(nd)
+            st = np.stack(rows)
+            exact = self._eval((k + 0.5) * self.h).ravel()
+            err = float(np.max(np.abs(np.dot(_lagrange4(0.5), st) - exact)) / max(1.0, float(np.max(np.abs(exact)))))
+            self.max_midpoint_error = max(self.max_midpoint_error, err)
+            if err > self.tolerance:
+                log.warning("speed table: interpolation error %.2e at %.4f pu exceeds %.1e; reduce sim.speed_bin_pu",
+                            err, (k + 0.5) * self.h, self.tolerance)
+            self._stacks[k] = st
+        return st
+
+    def __call__(self, w_pu: float) -> np.ndarray:
+        if w_pu == self._memo_w:
+            return self._memo
+        if self.exact:
+            out = self._eval(w_pu)
+        else:
+            pos = w_pu / self.h
+            k = math.floor(pos)
+            st = self._stack(k)
+            out = np.dot(_lagrange4(pos - k), st).reshape(self.shape)
+        self._memo_w, self._memo = w_pu, out
+        return out
+
+
 class GridInterface:
     """DFIG + converters + DC link + grid + LVRT with a mechanical-step API (see module doc)."""
 
@@ -134,9 +204,10 @@ class GridInterface:
         self.bin = v["sim.speed_bin_pu"]
         self.fast_enabled = v["sim.fast_mode"]
         self.settle_s = v["sim.settle_s"]
-        self._sampled_cache: dict = {}
-        self._lifted_cache: dict = {}
-        self._interp_memo: dict = {}
+        self._exact = v["sim.speed_interpolation"] == "exact"
+        self._sampled_tables = {cb: SpeedTable(lambda w, cb=cb: self._sampled_block(w, cb), self.bin, self._exact)
+                                for cb in (False, True)}
+        self._lifted_tables: dict = {}
         self.loss_fraction = self._extra_loss_fraction()
         self.lvrt = LVRTController(self.lvrt_settings, v["crowbar.on_current_pu"], v["crowbar.off_current_pu"],
                                    v["crowbar.on_dc_v"], v["crowbar.min_on_s"], v["chopper.on_v"],
@@ -192,19 +263,23 @@ class GridInterface:
         dt = np.hstack([I2, np.zeros((2, 4))]) - (self.ll / p.omega_b) * sel @ b
         return a, b, ct, dt
 
+    def _sampled_block(self, omega_r_pu: float, crowbar: bool) -> np.ndarray:
+        """Exact one-sample plant (ZOH) at this speed as one (8, 12) block ``[[phi, gam], [ct, dt]]``."""
+        a, b, ct, dt = self.continuous_model(omega_r_pu, crowbar)
+        n, m = a.shape[0], b.shape[1]
+        big = np.zeros((n + m, n + m))
+        big[:n, :n] = a
+        big[:n, n:] = b
+        e = scipy.linalg.expm(big * self.ts)
+        return np.vstack([e[:n, :], np.hstack([ct, dt])])
+
+    @staticmethod
+    def _split(block: np.ndarray) -> _Sampled:
+        return _Sampled(block[:6, :6], block[:6, 6:], block[6:, :6], block[6:, 6:])
+
     def _sampled(self, key: int, crowbar: bool) -> _Sampled:
-        ck = (key, crowbar)
-        s = self._sampled_cache.get(ck)
-        if s is None:
-            a, b, ct, dt = self.continuous_model(key * self.bin, crowbar)
-            n, m = a.shape[0], b.shape[1]
-            big = np.zeros((n + m, n + m))
-            big[:n, :n] = a
-            big[:n, n:] = b
-            e = scipy.linalg.expm(big * self.ts)
-            s = _Sampled(e[:n, :n].copy(), e[:n, n:].copy(), ct, dt)
-            self._sampled_cache[ck] = s
-        return s
+        """Exact one-sample plant at speed-bin ``key`` (speed ``key * sim.speed_bin_pu``)."""
+        return self._split(self._sampled_block(key * self.bin, crowbar))
 
     def closed_loop_matrices(self, key: int):
         """One-sample closed-loop map xi+ = F xi + G e (normal operation, no saturation).
@@ -253,8 +328,8 @@ class GridInterface:
         """
         import control
 
-        key = self._key(omega_gen_rad_s)
-        f, g = self.closed_loop_matrices(key)
+        wr = self.p.omega_r_pu(omega_gen_rad_s)
+        f, g = self._closed_loop_from(self._split(self._sampled_block(wr, False)), wr)
         row = 10 if loop == "rsc" else 12
         col = 2 if loop == "rsc" else 4
         fo = f.copy()
@@ -282,19 +357,34 @@ class GridInterface:
             out[f"{name}_bandwidth_hz"] = float(w[low[0]] / (2 * math.pi)) if low.size else float("inf")
         return out
 
-    def _lifted(self, key: int, n: int):
-        lk = (key, n)
-        lf = self._lifted_cache.get(lk)
-        if lf is None:
-            f, g = self.closed_loop_matrices(key)
-            big = np.zeros((20, 20))
-            big[:14, :14] = f
-            big[:14, 14:] = g
-            big[14:, 14:] = np.eye(6)
-            pw = np.linalg.matrix_power(big, n)
-            lf = (pw[:14, :14].copy(), pw[:14, 14:].copy())
-            self._lifted_cache[lk] = lf
-        return lf
+    def _lifted_block(self, omega_r_pu: float, n: int) -> np.ndarray:
+        """Closed loop lifted over ``n`` samples at this speed, one (16, 20) block: rows 0-13
+        ``[F^n, G_n]`` (xi_n = F^n xi_0 + G_n e with e held), rows 14-15 the terminal voltage
+        ``v_t = H xi + D v_th`` stored as ``[H, D, 0]``, so one interpolation serves a fast step."""
+        s = self._split(self._sampled_block(omega_r_pu, False))
+        f, g = self._closed_loop_from(s, omega_r_pu)
+        big = np.zeros((20, 20))
+        big[:14, :14] = f
+        big[:14, 14:] = g
+        big[14:, 14:] = np.eye(6)
+        pw = np.linalg.matrix_power(big, n)
+        out = np.zeros((16, 20))
+        out[:14] = pw[:14]
+        out[14:, 0:6] = s.ct
+        out[14:, 10:14] = s.dt[:, 2:6]
+        out[14:, 14:16] = s.dt[:, 0:2]
+        return out
+
+    def _lifted_table(self, n: int) -> SpeedTable:
+        t = self._lifted_tables.get(n)
+        if t is None:
+            t = self._lifted_tables[n] = SpeedTable(lambda w: self._lifted_block(w, n), self.bin, self._exact)
+        return t
+
+    def interpolation_error(self) -> float:
+        """Largest relative midpoint interpolation error of the speed tables used so far."""
+        tabs = list(self._sampled_tables.values()) + list(self._lifted_tables.values())
+        return max(t.max_midpoint_error for t in tabs)
 
     # ------------------------------------------------------------------ state
     def _reset_state(self):
@@ -318,38 +408,17 @@ class GridInterface:
         self._lvrt_start_t = None
 
     def _key(self, omega_gen_rad_s: float) -> int:
+        """Nearest speed-node index (for :meth:`closed_loop_matrices`)."""
         return int(round(self.p.omega_r_pu(omega_gen_rad_s) / self.bin))
 
-    def _bins(self, omega_gen_rad_s: float):
-        """Neighbouring speed bins and the linear-interpolation weight of the upper one."""
-        pos = self.p.omega_r_pu(omega_gen_rad_s) / self.bin
-        k0 = math.floor(pos)
-        return k0, pos - k0
-
     def _sampled_at(self, omega_gen_rad_s: float, crowbar: bool) -> _Sampled:
-        """One-sample plant interpolated linearly between cached speed bins (error O(bin^2))."""
-        memo = self._interp_memo.get(crowbar)
-        if memo is not None and memo[0] == omega_gen_rad_s:
-            return memo[1]
-        k0, a = self._bins(omega_gen_rad_s)
-        s0 = self._sampled(k0, crowbar)
-        if a < 1e-12:
-            out = s0
-        else:
-            s1 = self._sampled(k0 + 1, crowbar)
-            b = 1.0 - a
-            out = _Sampled(b * s0.phi + a * s1.phi, b * s0.gam + a * s1.gam, b * s0.ct + a * s1.ct,
-                           b * s0.dt + a * s1.dt)
-        self._interp_memo[crowbar] = (omega_gen_rad_s, out)
-        return out
+        """One-sample plant at this generator speed (cubic between the cached speed nodes)."""
+        return self._split(self._sampled_tables[crowbar](self.p.omega_r_pu(omega_gen_rad_s)))
 
     def _lifted_at(self, omega_gen_rad_s: float, n: int):
-        k0, a = self._bins(omega_gen_rad_s)
-        f0, g0 = self._lifted(k0, n)
-        if a < 1e-12:
-            return f0, g0
-        f1, g1 = self._lifted(k0 + 1, n)
-        return (1.0 - a) * f0 + a * f1, (1.0 - a) * g0 + a * g1
+        """(F^n, G_n) at this generator speed (cubic between the cached speed nodes)."""
+        m = self._lifted_table(n)(self.p.omega_r_pu(omega_gen_rad_s))
+        return m[:14, :14], m[:14, 14:]
 
     def _vr_max(self) -> float:
         return conv.converter_voltage_limit_pu(self.vdc, self.p.turns_ratio * self.p.v_ll_v, self.m_max)
