@@ -21,6 +21,7 @@ NODES = [
     "turbine_controller",
     "grid_interface",
     "bag_recorder",
+    "bag_replay",
     "mavlink_bridge",
 ]
 

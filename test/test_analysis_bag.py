@@ -122,9 +122,9 @@ def test_bag_cut_short_by_sigkill_gives_a_report(tmp_path):
 
 
 def test_bag_missing_a_topic_gives_a_report(tmp_path):
-    bag = write_full_bag(tmp_path / "b", turbine=False, drop_topics=("/quad/reference",))
+    bag = write_full_bag(tmp_path / "b", turbine=False, grid=False, drop_topics=("/quad/reference",))
     res = analyze_bag(bag, tmp_path / "out", progress=False)
-    assert res["systems"] == ["quad", "grid"]
+    assert res["systems"] == ["quad"]
     assert any("/quad/reference" in w for w in res["warnings"])
     assert "tracking_rms_m" not in res["quad"]
     assert res["quad"]["estimator_error"]["position_rms_m"] > 0

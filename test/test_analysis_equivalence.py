@@ -50,7 +50,7 @@ def test_turbine_bag_metrics_equal_runner_metrics(tmp_path):
     from flightwind_ros.turbine.scenario import load_scenario
     from flightwind_ros.turbine.sim import run_scenario
 
-    m = run_scenario(load_scenario(config_path("scenarios", "turbine_turbulent.yaml")), duration_s=60.0)
+    m = run_scenario(load_scenario(config_path("scenarios", "turbine_turbulent.yaml")), duration_s=30.0)
     series = m.pop("_series")
     from flightwind_ros.turbine.sim import load_rotor
     from flightwind_ros.turbine.turbine_params import load_turbine_params

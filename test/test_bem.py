@@ -372,7 +372,7 @@ def test_backends_agree_over_operating_grid(cfg, overrides, yaw_deg):
 
 @pytest.mark.parametrize("wind, rpm, pitch_deg, yaw_deg", [
     (10.0, 11.44, 0.0, 0.0), (3.0, 14.0, -5.0, 0.0), (25.0, 12.1, 0.0, 10.0), (10.0, 0.0, 0.0, 0.0),
-    (0.0, 0.0, 0.0, 0.0), (-5.0, 10.0, 0.0, 0.0), (10.0, -5.0, 0.0, 0.0), (5.0, 1.0, 0.0, -30.0),
+    (0.0, 0.0, 0.0, 0.0), (-5, 10.0, 0.0, 0.0), (10.0, -5.0, 0.0, 0), (5.0, 1.0, 0.0, -30.0),
 ])
 def test_backends_agree_on_single_solve(rotor, wind, rpm, pitch_deg, yaw_deg):
     """solve() (the one-call numba fast path) gives every BEMResult field as the numpy reference."""

@@ -125,6 +125,7 @@ def power_curve_plot(v_bins, p_bins, v_samples, p_samples, weibull=None, title="
     ax.plot(v_bins, np.asarray(p_bins) / 1e6, "o-", color="C0", label="IEC bins (0.5 m/s)")
     ax.set_xlabel("hub-height wind speed [m/s]")
     ax.set_ylabel("power [MW]")
+    ax.set_ylim(bottom=0)
     if weibull is not None:
         from scipy import stats
 
@@ -135,11 +136,14 @@ def power_curve_plot(v_bins, p_bins, v_samples, p_samples, weibull=None, title="
         ax2.hist(v_samples, bins=40, density=True, color="C1", alpha=0.15)
         ax2.set_ylabel("probability density [1/(m/s)]")
         ax2.grid(False)
+        ax2.set_ylim(bottom=0)
+        ax.set_zorder(ax2.get_zorder() + 1)  # the power curve above the wind histogram
+        ax.patch.set_visible(False)
         h1, l1 = ax.get_legend_handles_labels()
         h2, l2 = ax2.get_legend_handles_labels()
-        ax.legend(h1 + h2, l1 + l2, loc="upper left")
+        ax.legend(h1 + h2, l1 + l2, loc="center left")
     else:
-        ax.legend(loc="upper left")
+        ax.legend(loc="center left")
     ax.set_title(title)
     return fig
 

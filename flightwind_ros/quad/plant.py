@@ -241,16 +241,31 @@ class QuadrotorPlant:
     """The quadrotor plant stepped at a fixed step (default ``vehicle.plant_dt_s``) with RK4.
 
     ``seed`` is accepted for interface symmetry (the plant is deterministic; sensors and
-    wind own the random sources).
+    wind own the random sources). ``engine``: ``"numba"`` (default when numba is installed)
+    steps the compiled kernel of :mod:`.plant_kernels`; ``"python"`` the readable reference
+    :func:`make_rhs` (same equations; the tests check they agree). The state lives in the
+    float64 array :attr:`x` (layout :data:`STATE_NAMES`); :attr:`state_tuple` is a cheap
+    tuple-of-floats view for hot loops.
     """
 
-    def __init__(self, vehicle: Vehicle, dt_s: float | None = None, seed: int = 0):
+    def __init__(self, vehicle: Vehicle, dt_s: float | None = None, seed: int = 0, engine: str | None = None):
+        from flightwind_ros.quad import plant_kernels as pk
+        from flightwind_ros.quad.jit import check_engine
+
         self.vehicle = vehicle
         self.dt_s = float(vehicle.plant_dt_s if dt_s is None else dt_s)
         if not (self.dt_s > 0 and math.isfinite(self.dt_s)):
             raise ValueError(f"dt_s must be positive, got {dt_s!r}")
         self.seed = seed
+        self.engine = check_engine(engine)
         self._rhs = make_rhs(vehicle)
+        self.params_array = pk.plant_parameters(vehicle, _OCV_TABLE_N, _FRICTION_RAMP_RAD_S)
+        self.x = np.zeros(N_STATE)
+        self._xn = np.zeros(N_STATE)
+        self._work = np.zeros((5, N_STATE))
+        self._aux_arr = np.zeros(pk.N_AUX)
+        self._kstep = pk.plant_rk4_step
+        self._krhs = pk.plant_rhs
         self._aux = None
         self.reset()
 
@@ -287,19 +302,29 @@ class QuadrotorPlant:
                 rotors = [float(w) for w in veh.omega_from_thrust(veh.hover_rotor_thrusts_n())]
             else:
                 rotors = [float(r) for r in rotor_speed_rad_s]
-        self._s = tuple(p + vel + [float(c) for c in q] + omega + rotors + [soc])
+        self.x[:] = p + vel + [float(c) for c in q] + omega + rotors + [soc]
         self._t = 0.0
         self._n = 0
         self._u = (0.0, 0.0, 0.0, 0.0)
         self._wind = (0.0, 0.0, 0.0)
         self._clipped = (False, False, False, False)
         self._aux = None
-        self._check(self._s)
+        self._check(self.x)
 
     @property
     def state(self) -> np.ndarray:
         """Copy of the 18-element state vector (layout: :data:`STATE_NAMES`)."""
-        return np.array(self._s)
+        return self.x.copy()
+
+    @property
+    def state_tuple(self) -> tuple:
+        """The 18-element state as a tuple of Python floats (cheap: one ``tolist``), layout :data:`STATE_NAMES`."""
+        return tuple(self.x.tolist())
+
+    @property
+    def _s(self) -> tuple:
+        # backwards-compatible name of :attr:`state_tuple` (read-only)
+        return tuple(self.x.tolist())
 
     def set_state(self, x: Sequence[float], t_s: float | None = None) -> None:
         """Overwrite the state (quaternion renormalised); optionally the time."""
@@ -308,11 +333,18 @@ class QuadrotorPlant:
             raise ValueError(f"state must have {N_STATE} elements, got {len(x)}")
         n = math.sqrt(sum(c * c for c in x[6:10]))
         x[6:10] = [c / n for c in x[6:10]]
-        self._s = tuple(x)
+        self.x[:] = x
         if t_s is not None:
             self._t = float(t_s)
+            self._n = int(round(self._t / self.dt_s))
         self._aux = None
-        self._check(self._s)
+        self._check(self.x)
+
+    def set_time(self, t_s: float, n_steps: int | None = None) -> None:
+        """Set the simulated time (and step count) without touching the state (used by the batch runner)."""
+        self._n = int(round(t_s / self.dt_s)) if n_steps is None else int(n_steps)
+        self._t = self._n * self.dt_s
+        self._aux = None
 
     # ----- stepping
     def step(self, throttle: Sequence[float], wind_world_m_s: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -330,10 +362,27 @@ class QuadrotorPlant:
             u0, u1, u2, u3 = float(u0), float(u1), float(u2), float(u3)
         wx, wy, wz = wind_world_m_s
         wx, wy, wz = float(wx), float(wy), float(wz)
+        if self.engine == "numba":
+            code = self._kstep(self.x, self._xn, u0, u1, u2, u3, wx, wy, wz, self.dt_s, self.params_array,
+                               self._work)
+            if code:
+                n = self._xn.tolist()
+                self._fail(n, math.sqrt(sum(c * c for c in n[6:10])))
+        else:
+            self._step_reference(u0, u1, u2, u3, wx, wy, wz)
+        self._n += 1
+        self._t = self._n * self.dt_s
+        self._u = (u0, u1, u2, u3)
+        self._wind = (wx, wy, wz)
+        self._clipped = (c0, c1, c2, c3)
+        self._aux = None
+
+    def _step_reference(self, u0, u1, u2, u3, wx, wy, wz) -> None:
+        """The readable RK4 step with :func:`make_rhs` (reference for the compiled kernel)."""
         f = self._rhs
         h = self.dt_s
         h2 = 0.5 * h
-        s = self._s
+        s = tuple(self.x.tolist())
         k1 = f(s, u0, u1, u2, u3, wx, wy, wz)
         k2 = f([a + h2 * b for a, b in zip(s, k1)], u0, u1, u2, u3, wx, wy, wz)
         k3 = f([a + h2 * b for a, b in zip(s, k2)], u0, u1, u2, u3, wx, wy, wz)
@@ -348,24 +397,13 @@ class QuadrotorPlant:
         n[8] /= qn
         n[9] /= qn
         # rotors never turn backwards (unidirectional ESC); keep exact zero after braking overshoot
-        if n[13] < 0.0:
-            n[13] = 0.0
-        if n[14] < 0.0:
-            n[14] = 0.0
-        if n[15] < 0.0:
-            n[15] = 0.0
-        if n[16] < 0.0:
-            n[16] = 0.0
-        if not math.isfinite(n[0] + n[1] + n[2] + n[3] + n[4] + n[5] + n[10] + n[11] + n[12]
-                             + n[13] + n[14] + n[15] + n[16] + n[17]):
+        for i in range(13, 17):
+            if n[i] < 0.0:
+                n[i] = 0.0
+        if not math.isfinite(n[0] + n[1] + n[2] + n[3] + n[4] + n[5] + n[6] + n[7] + n[8] + n[9] + n[10] + n[11]
+                             + n[12] + n[13] + n[14] + n[15] + n[16] + n[17]):
             self._fail(n, qn)
-        self._s = n
-        self._n += 1
-        self._t = self._n * h
-        self._u = (u0, u1, u2, u3)
-        self._wind = (wx, wy, wz)
-        self._clipped = (c0, c1, c2, c3)
-        self._aux = None
+        self.x[:] = n
 
     def run(self, throttle: Sequence[float], duration_s: float,
             wind_world_m_s: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -390,14 +428,25 @@ class QuadrotorPlant:
     def _outputs(self):
         if self._aux is None:
             u, w = self._u, self._wind
-            self._aux = self._rhs(self._s, u[0], u[1], u[2], u[3], w[0], w[1], w[2], True)[1]
+            if self.engine == "numba":
+                a = self._aux_arr
+                self._krhs(self.x, u[0], u[1], u[2], u[3], w[0], w[1], w[2], self.params_array, self._xn, a)
+                al = a.tolist()
+                self._aux = (al[0], al[1], al[2], al[3], al[4], (al[5] > 0.5, al[6] > 0.5, al[7] > 0.5, al[8] > 0.5),
+                             int(al[9]))
+            else:
+                self._aux = self._rhs(tuple(self.x.tolist()), u[0], u[1], u[2], u[3], w[0], w[1], w[2], True)[1]
         return self._aux
 
     def derivative(self, throttle=None, wind_world_m_s=None) -> np.ndarray:
         """Time derivative of the state now (with the last inputs unless given)."""
         u = self._u if throttle is None else [min(1.0, max(0.0, float(x))) for x in throttle]
         w = self._wind if wind_world_m_s is None else [float(x) for x in wind_world_m_s]
-        return np.array(self._rhs(self._s, u[0], u[1], u[2], u[3], w[0], w[1], w[2]))
+        if self.engine == "numba":
+            ds = np.zeros(N_STATE)
+            self._krhs(self.x, u[0], u[1], u[2], u[3], w[0], w[1], w[2], self.params_array, ds, self._aux_arr.copy())
+            return ds
+        return np.array(self._rhs(tuple(self.x.tolist()), u[0], u[1], u[2], u[3], w[0], w[1], w[2]))
 
     @property
     def t_s(self) -> float:
@@ -407,32 +456,32 @@ class QuadrotorPlant:
     @property
     def position_m(self) -> np.ndarray:
         """CG position, world ENU (m)."""
-        return np.array(self._s[0:3])
+        return self.x[0:3].copy()
 
     @property
     def velocity_m_s(self) -> np.ndarray:
         """CG velocity, world ENU (m/s)."""
-        return np.array(self._s[3:6])
+        return self.x[3:6].copy()
 
     @property
     def quaternion_wxyz(self) -> np.ndarray:
         """Attitude, body FLU -> world ENU."""
-        return np.array(self._s[6:10])
+        return self.x[6:10].copy()
 
     @property
     def omega_body_rad_s(self) -> np.ndarray:
         """Body angular rate, FLU (rad/s)."""
-        return np.array(self._s[10:13])
+        return self.x[10:13].copy()
 
     @property
     def rotor_speed_rad_s(self) -> np.ndarray:
         """Rotor speeds (rad/s, magnitudes)."""
-        return np.array(self._s[13:17])
+        return self.x[13:17].copy()
 
     @property
     def battery_soc(self) -> float:
         """Battery state of charge (1 = full)."""
-        return self._s[17]
+        return float(self.x[17])
 
     @property
     def battery_voltage_v(self) -> float:

@@ -330,10 +330,11 @@ class BladeElementMomentum:
         self._backend = name
 
     def _kernel_consts(self):
+        """(bem_numba module, packed rotor constants); the constants are plain arrays (picklable)."""
+        kern = _numba_module or _numba_kernels()
         if self._kconst is None:
-            kern = _numba_kernels()
-            self._kconst = (kern, kern.pack(self))
-        return self._kconst
+            self._kconst = kern.pack(self)
+        return kern, self._kconst
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -596,7 +597,7 @@ class BladeElementMomentum:
                 and type(pitch_rad) in _SCALARS and type(yaw_rad) in _SCALARS
                 and math.isfinite(wind_m_s) and math.isfinite(omega_rad_s) and math.isfinite(pitch_rad)
                 and math.isfinite(yaw_rad)):
-            return self._solve_point_numba(float(wind_m_s), float(omega_rad_s), float(pitch_rad), float(yaw_rad))
+            return self._solve_point_numba(wind_m_s, omega_rad_s, pitch_rad, yaw_rad)
         m = self.solve_many(wind_m_s, omega_rad_s, pitch_rad, yaw_rad)
         el = m["elements"]
         n_bad = int(m["n_unconverged"][0])
@@ -618,9 +619,10 @@ class BladeElementMomentum:
             ap=el["ap"][0], alpha_rad=el["alpha"][0], phi_rad=el["phi"][0], cl=el["cl"][0], cd=el["cd"][0],
             loss_factor=el["F"][0], reynolds=el["re"][0])
 
-    def _solve_point_numba(self, wind: float, omega: float, pitch: float, yaw: float) -> BEMResult:
+    def _solve_point_numba(self, wind_m_s, omega_rad_s, pitch_rad, yaw_rad) -> BEMResult:
         """:meth:`solve` in one kernel call and Python-float post-processing (same formulas as solve_many)."""
         kern, k = self._kernel_consts()
+        wind, omega, pitch, yaw = float(wind_m_s), float(omega_rad_s), float(pitch_rad), float(yaw_rad)
         n_s = self._sector_count(yaw)
         az = self._az_cache.get(n_s)
         if az is None:
@@ -646,8 +648,8 @@ class BladeElementMomentum:
         if n_bad == 0:
             msg = "converged"
         elif wind <= 0 or omega < 0:
-            msg = (f"{n_bad} elements have no windmill-state BEM solution (wind {wind} m/s, "
-                   f"omega {omega} rad/s): loads at undisturbed inflow, no induction")
+            msg = (f"{n_bad} elements have no windmill-state BEM solution (wind {wind_m_s} m/s, "
+                   f"omega {omega_rad_s} rad/s): loads at undisturbed inflow, no induction")
         else:
             msg = f"{n_bad} elements found no bracketed root: loads at undisturbed inflow"
         o = out.reshape(kern.N_OUT, n_s, n_e)

@@ -57,8 +57,10 @@ def _jit(fn):
 @_jit
 def _polar(alpha, row, tabs, a0_deg, inv_step):
     """(cl, cd) at ``alpha`` [rad] from the 0.02-deg tables (airfoil._lookup, element-wise)."""
-    # numba's float % follows Python's (sign of the divisor), as numpy's remainder does
-    x = ((alpha * (180.0 / math.pi) + 180.0) % 360.0 - 180.0 - a0_deg) * inv_step
+    x = alpha * (180.0 / math.pi) + 180.0
+    if not (0.0 <= x < 360.0):            # (x % 360 is x itself inside [0, 360): skip the fmod)
+        x = x % 360.0                     # numba's float % has Python's sign rule, as numpy's remainder
+    x = (x - 180.0 - a0_deg) * inv_step
     if not (x >= 0.0):
         return math.nan, math.nan
     n = tabs.shape[2]
@@ -131,30 +133,33 @@ def _sign(x):
 
 
 @_jit
-def _chandrupatla(lo, hi, flo, fhi, vx, vy, theta, row, sig, r, tabs, prm, flags):
-    """Scalar Chandrupatla (1997) on one element: (root, iteration at which it stopped).
+def _chandrupatla(lo, hi, rlo, rhi, vx, vy, theta, row, sig, r, tabs, prm, flags):
+    """Scalar Chandrupatla (1997) on one element: (root, iteration at which it stopped, residual tuple).
 
-    Step for step the iteration of bem._chandrupatla (which freezes converged elements).
+    Step for step the iteration of bem._chandrupatla (which freezes converged elements). ``rlo``/``rhi``
+    and the returned tuple are full :func:`_residual` results (f, a, a', cl, cd, F), so the caller
+    needs no extra evaluation at the root.
     """
     xtol = prm[P_XTOL]
     max_iter = flags[F_MAXIT]
-    x1, x2, f1, f2 = hi, lo, fhi, flo
+    x1, x2, f1, f2 = hi, lo, rhi[0], rlo[0]
+    r1, r2 = rhi, rlo
     x3, f3 = x2, f2
     t = 0.5
     done = (f1 == 0.0) or (f2 == 0.0)
-    best = x1 if abs(f1) <= abs(f2) else x2
     for it in range(1, max_iter + 1):
         if not done:
             xt = x1 + t * (x2 - x1)
-            ft = _residual(xt, vx, vy, theta, row, sig, r, tabs, prm, flags)[0]
+            rt = _residual(xt, vx, vy, theta, row, sig, r, tabs, prm, flags)
+            ft = rt[0]
             if not math.isfinite(ft):
                 ft = math.copysign(1e300, f1)          # a pole counts as x1's side
             if _sign(ft) == _sign(f1):
                 x3, f3 = x1, f1
             else:
                 x3, f3 = x2, f2
-                x2, f2 = x1, f1
-            x1, f1 = xt, ft
+                x2, f2, r2 = x1, f1, r1
+            x1, f1, r1 = xt, ft, rt
         use1 = abs(f1) < abs(f2)
         best = x1 if use1 else x2
         fbest = f1 if use1 else f2
@@ -162,7 +167,7 @@ def _chandrupatla(lo, hi, flo, fhi, vx, vy, theta, row, sig, r, tabs, prm, flags
         tl = (2.0 * 2.2e-16 * abs(best) + 0.5 * xtol) / (width if width > 0.0 else 1.0)
         done = done or (tl > 0.5) or (abs(fbest) <= _FTOL) or (width == 0.0)
         if done:
-            return best, it
+            return best, it, (r1 if use1 else r2)
         xi = (x1 - x2) / (x3 - x2)
         ph = (f1 - f2) / (f3 - f2)
         iqi = (ph * ph < xi) and ((1.0 - ph) * (1.0 - ph) < 1.0 - xi)
@@ -170,7 +175,8 @@ def _chandrupatla(lo, hi, flo, fhi, vx, vy, theta, row, sig, r, tabs, prm, flags
               + (x3 - x1) / (x2 - x1) * f1 / (f3 - f1) * f2 / (f3 - f2))
         t = tq if (iqi and math.isfinite(tq)) else 0.5
         t = min(max(t, tl), 1.0 - tl)
-    return best, max_iter
+    use1 = abs(f1) < abs(f2)
+    return (x1 if use1 else x2), max_iter, (r1 if use1 else r2)
 
 
 @_jit
@@ -181,25 +187,29 @@ def _element(vx, vy, theta, parked, row, sig, r, chord, tabs, prm, flags, out, i
     iters = 0
     if vx > 0.0 and vy > 0.0 and not parked:
         half = math.pi / 2
-        f_lo = _residual(_EPS, vx, vy, theta, row, sig, r, tabs, prm, flags)[0]
-        f_hi = _residual(half, vx, vy, theta, row, sig, r, tabs, prm, flags)[0]
-        f_m45 = _residual(-math.pi / 4, vx, vy, theta, row, sig, r, tabs, prm, flags)[0]
-        f_meps = _residual(-_EPS, vx, vy, theta, row, sig, r, tabs, prm, flags)[0]
-        lo, hi, flo, fhi = _EPS, half, f_lo, f_hi
-        need = not (f_lo * f_hi <= 0.0)
-        if need and f_m45 < 0.0 and f_meps > 0.0:
-            lo, hi, flo, fhi = -math.pi / 4, -_EPS, f_m45, f_meps
-        elif need:
-            lo, hi = half, math.pi - _EPS
-            flo = f_hi
-            fhi = _residual(math.pi - _EPS, vx, vy, theta, row, sig, r, tabs, prm, flags)[0]
+        r_lo = _residual(_EPS, vx, vy, theta, row, sig, r, tabs, prm, flags)
+        r_hi = _residual(half, vx, vy, theta, row, sig, r, tabs, prm, flags)
+        lo, hi = _EPS, half
+        if not (r_lo[0] * r_hi[0] <= 0.0):
+            # Ning's second and third brackets (the numpy path evaluates these four points always)
+            r_m45 = _residual(-math.pi / 4, vx, vy, theta, row, sig, r, tabs, prm, flags)
+            r_meps = _residual(-_EPS, vx, vy, theta, row, sig, r, tabs, prm, flags)
+            if r_m45[0] < 0.0 and r_meps[0] > 0.0:
+                lo, hi, r_lo, r_hi = -math.pi / 4, -_EPS, r_m45, r_meps
+            else:
+                lo, hi, r_lo = half, math.pi - _EPS, r_hi
+                r_hi = _residual(math.pi - _EPS, vx, vy, theta, row, sig, r, tabs, prm, flags)
+        flo, fhi = r_lo[0], r_hi[0]
         bracketed = (flo * fhi <= 0.0) and math.isfinite(flo) and math.isfinite(fhi)
-        x, iters = _chandrupatla(lo, hi, flo, fhi, vx, vy, theta, row, sig, r, tabs, prm, flags)
+        x, iters, r_root = _chandrupatla(lo, hi, r_lo, r_hi, vx, vy, theta, row, sig, r, tabs, prm, flags)
         if bracketed:
             phi = x
             ok = True
-    f, a, ap, cl, cd, F = _residual(phi, vx if vx > 0.0 else 1.0, vy if vy > 0.0 else 1.0,
-                                    theta, row, sig, r, tabs, prm, flags)
+    if ok:
+        f, a, ap, cl, cd, F = r_root       # the residual at the root, same arguments as a re-evaluation
+    else:
+        f, a, ap, cl, cd, F = _residual(phi, vx if vx > 0.0 else 1.0, vy if vy > 0.0 else 1.0,
+                                        theta, row, sig, r, tabs, prm, flags)
     if ok:
         w2 = (vx * (1.0 - a)) * (vx * (1.0 - a)) + (vy * (1.0 + ap)) * (vy * (1.0 + ap))
         resid = abs(f)

@@ -74,6 +74,8 @@ SIM_PARAMS = [
     Param("sim.speed_interpolation", "cubic", "discrete matrices between speed nodes: 4-point cubic interpolation, "
           "or exact (expm at every new speed; slow reference)", choices=("cubic", "exact")),
     Param("sim.fast_mode", True, "lift the sampled linear model over whole steps when nothing nonlinear happens"),
+    Param("sim.log_events", True, "keep a per-control-sample log (t, |v_source|, |v_t|, i_q, |i_r|, crowbar) "
+          "while in detailed mode: the LVRT judgement uses it (see event_log)"),
     Param("sim.settle_s", 0.3, "time after a detailed-mode event before fast mode resumes", "s", min=0.0, max=10.0),
 ]
 
@@ -104,6 +106,16 @@ class _Sampled:
     gam: np.ndarray
     ct: np.ndarray
     dt: np.ndarray
+
+
+# parameters that do not enter the discrete network/controller matrices (dips, LVRT logic, protection
+# thresholds, DC-link loop, stepping options): instances differing only in these share speed tables
+_NON_MATRIX_PREFIXES = ("grid.dip.", "grid.freq.", "grid.voltage_pu", "lvrt.", "chopper.", "dc_link.", "control.",
+                        "crowbar.on_", "crowbar.off_", "crowbar.min_on_s", "crowbar.max_on_s", "sim.fast_mode",
+                        "sim.settle_s", "rsc.current_", "rsc.modulation_max", "gsc.current_limit_pu", "gsc.ac_voltage_v",
+                        "dfig.rated_efficiency")
+_TABLES: dict = {}
+_EVENT_LOG_MAX = 400_000          # ~100 s of detailed-mode samples at 4 kHz
 
 
 def _lagrange4(u: float):
@@ -204,10 +216,19 @@ class GridInterface:
         self.bin = v["sim.speed_bin_pu"]
         self.fast_enabled = v["sim.fast_mode"]
         self.settle_s = v["sim.settle_s"]
+        self.log_events = v["sim.log_events"]
         self._exact = v["sim.speed_interpolation"] == "exact"
-        self._sampled_tables = {cb: SpeedTable(lambda w, cb=cb: self._sampled_block(w, cb), self.bin, self._exact)
-                                for cb in (False, True)}
-        self._lifted_tables: dict = {}
+        # speed tables are shared by every instance with the same matrix-relevant parameters
+        # (a power-curve sweep or a test suite builds many); only their inputs are in the key
+        tkey = repr(sorted((k, val) for k, val in v.items() if not k.startswith(_NON_MATRIX_PREFIXES)))
+        tables = _TABLES.get(tkey)
+        if tables is None:
+            tables = _TABLES[tkey] = {
+                "sampled": {cb: SpeedTable(lambda w, cb=cb, gi=self: gi._sampled_block(w, cb), self.bin, self._exact)
+                            for cb in (False, True)},
+                "lifted": {}}
+        self._sampled_tables = tables["sampled"]
+        self._lifted_tables = tables["lifted"]
         self.loss_fraction = self._extra_loss_fraction()
         self.lvrt = LVRTController(self.lvrt_settings, v["crowbar.on_current_pu"], v["crowbar.off_current_pu"],
                                    v["crowbar.on_dc_v"], v["crowbar.min_on_s"], v["chopper.on_v"],
@@ -378,7 +399,7 @@ class GridInterface:
     def _lifted_table(self, n: int) -> SpeedTable:
         t = self._lifted_tables.get(n)
         if t is None:
-            t = self._lifted_tables[n] = SpeedTable(lambda w: self._lifted_block(w, n), self.bin, self._exact)
+            t = self._lifted_tables[n] = SpeedTable(lambda w, gi=self: gi._lifted_block(w, n), self.bin, self._exact)
         return t
 
     def interpolation_error(self) -> float:
@@ -405,7 +426,10 @@ class GridInterface:
         self.mode = "fast"
         self.p_chop_w = 0.0
         self.e_chop_j = 0.0
+        self.e_crowbar_j = 0.0
+        self.event_log = []
         self._lvrt_start_t = None
+        self._vt_end = None
 
     def _key(self, omega_gen_rad_s: float) -> int:
         """Nearest speed-node index (for :meth:`closed_loop_matrices`)."""
@@ -525,6 +549,7 @@ class GridInterface:
         if t_s is not None:
             self.t = t_s
         key = omega_gen_rad_s
+        self._vt_end = None
         n = max(1, int(round(dt_s / self.ts)))
         te = torque_ref_nm / self.p.t_base_nm
         if self.tripped:
@@ -547,14 +572,19 @@ class GridInterface:
         return self._outputs(omega_gen_rad_s, key)
 
     def _fast_step(self, key: float, n: int, te: float) -> bool:
-        fn, gn = self._lifted_at(key, n)
+        m = self._lifted_table(n)(self.p.omega_r_pu(key))     # [[F^n, G_n], [H, D, 0]]
         xi0 = self._xi()
         vth = self.grid.source_dq(self.t)
-        vt0 = self._vt(key, xi0, vth)
+        z = np.empty(20)
+        z[:14] = xi0
+        z[14], z[15] = vth
+        hv = m[14:16, :16]
+        v0 = hv @ z[:16]
+        vt0 = complex(v0[0], v0[1])
         p_pi = self._dc_pi(0.0, integrate=False)
         ir_ref, if_ref = self._refs(self.x, vt0, te, False, p_pi)
-        e = np.array([vth[0], vth[1], ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag])
-        xi1 = fn @ xi0 + gn @ e
+        z[16], z[17], z[18], z[19] = ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag
+        xi1 = m[:14] @ z
         vr_max, vc_max = 0.98 * self._vr_max(), 0.98 * self._vc_max()
         if (math.hypot(xi1[10], xi1[11]) > vr_max or math.hypot(xi1[12], xi1[13]) > vc_max
                 or math.hypot(xi1[2], xi1[3]) > self.ir_lim * 1.05):
@@ -569,8 +599,10 @@ class GridInterface:
         self.vdc = math.sqrt(max(2 * energy / self.cdc, 0.0))
         self._dc_pi(dt, integrate=True)
         self._set_xi(xi1)
-        vt1 = abs(self._vt(key, xi1, vth))
-        self.lvrt.measure(self.t + dt, vt1, dt)
+        z[:14] = xi1
+        v1 = hv @ z[:16]
+        self._vt_end = complex(v1[0], v1[1])
+        self.lvrt.measure(self.t + dt, abs(self._vt_end), dt)
         ir = math.hypot(xi1[2], xi1[3])
         self.peak_converter_current_pu = max(self.peak_converter_current_pu, ir)
         self.peak_rotor_current_pu = max(self.peak_rotor_current_pu, ir)
@@ -603,6 +635,8 @@ class GridInterface:
         zf = complex(self.zf[0], self.zf[1])
         t = self.t
         lv = self.lvrt
+        log_rows = self.event_log if self.log_events else None
+        r_cb_w = self.r_cb * sbase
         for _ in range(n):
             vth = self.grid.source_dq(t)
             s = plants.get(self.crowbar)
@@ -621,6 +655,10 @@ class GridInterface:
             i_r = complex(x[2], x[3])
             i_f = complex(x[4], x[5])
             ir_mag = abs(i_r)
+            if log_rows is not None and len(log_rows) < _EVENT_LOG_MAX:
+                il = (i_s + i_f) * vt.conjugate()
+                log_rows.append((t, math.hypot(vth[0], vth[1]), vt_mag, il.imag / vt_mag if vt_mag > 1e-3 else 0.0,
+                                 ir_mag, self.crowbar))
             was_cb = self.crowbar
             self.crowbar, self.chopper = lv.protection(t, ir_mag, self.vdc)
             if active or self.crowbar or self.chopper:
@@ -675,7 +713,11 @@ class GridInterface:
             # DC link (trapezoid on the currents, applied voltages constant over the sample)
             ir1 = complex(x_new[2], x_new[3])
             if1 = complex(x_new[4], x_new[5])
-            pr = 0.0 if self.crowbar else (wr * (0.5 * (i_r + ir1)).conjugate()).real
+            if self.crowbar:
+                pr = 0.0
+                self.e_crowbar_j += r_cb_w * 0.5 * (ir_mag * ir_mag + ir1.real ** 2 + ir1.imag ** 2) * ts
+            else:
+                pr = (wr * (0.5 * (i_r + ir1)).conjugate()).real
             pg = (wc * (0.5 * (i_f + if1)).conjugate()).real
             self.p_chop_w = conv.chopper_power_w(self.vdc, self.r_ch, self.chopper)
             self.e_chop_j += self.p_chop_w * ts
@@ -704,7 +746,12 @@ class GridInterface:
         i_s = complex(x[0], x[1])
         i_r = complex(x[2], x[3])
         i_f = complex(x[4], x[5])
-        vt = self._vt(key, crowbar=self.crowbar) if not self.tripped else 0j
+        if self.tripped:
+            vt = 0j
+        elif self._vt_end is not None:
+            vt = self._vt_end
+        else:
+            vt = self._vt(key, crowbar=self.crowbar)
         vt_mag = abs(vt)
         psi_s = p.ls * i_s + p.lm * i_r
         te_gen = -(psi_s.conjugate() * i_s).imag
@@ -727,6 +774,7 @@ class GridInterface:
             "p_mech_w": p_mech, "p_loss_extra_w": p_extra, "p_chopper_w": self.p_chop_w,
             "v_grid_pu": vt_mag, "v_rms_pu": self.lvrt.rms.value, "v_source_pu": self.grid.magnitude_pu(self.t),
             "i_rotor_pu": abs(i_r), "i_rotor_a": abs(i_r) * p.i_base_rms / p.turns_ratio,
+            "i_converter_pu": 0.0 if self.crowbar else abs(i_r), "e_crowbar_j": self.e_crowbar_j,
             "i_stator_pu": abs(i_s), "i_q_pu": rel.imag, "i_d_pu": -rel.real,
             "v_dc_v": self.vdc, "crowbar_on": self.crowbar, "chopper_on": self.chopper,
             "lvrt_active": self.lvrt.active, "tripped": self.tripped, "mode": self.mode,

@@ -14,7 +14,8 @@ own azimuth, so shear and tilt give the 3P ripple) in time:
   (a = kappa/(1+kappa) or Buhl, a' = kappa'/(1-kappa'), Prandtl F), evaluated at the *current*
   inflow angle; so a constant input settles exactly on the steady BEM solution.
   With ``dynamic_inflow`` off the induction is the equilibrium one at every step (a full bracketed
-  BEM solve per step, ~1-2 ms: use the table path :class:`~flightwind_ros.turbine.bem.AeroTable`
+  BEM solve per step, ~0.2 ms with the numba BEM backend, ~1.5 ms with numpy: use the table path
+  :class:`~flightwind_ros.turbine.bem.AeroTable`
   when only quasi-steady loads are wanted).
 * **Dynamic stall** -- Oye's model (Oye 1991; Hansen 2008 sec. 9.1): a separation function f with
   first-order lag ``df/dt = (f_st - f)/tau``, ``tau = stall_time_factor * c / W``, and

@@ -82,6 +82,8 @@
     control:
       stator_q_ref_pu: 0.0  # stator reactive power reference in normal operation (gen conv.) [pu]
     sim:
-      speed_bin_pu: 0.0002  # rotor-speed quantisation of the cached discrete matrices [pu]
+      speed_bin_pu: 0.02  # node spacing of the rotor-speed grid on which the discrete matrices are cached and interpolated (cubic; midpoint error checked, ~1e-11 at 0.02) [pu]
+      speed_interpolation: cubic  # cubic between speed nodes, or exact (expm at every new speed; slow reference)
       fast_mode: true  # lift the sampled linear model over whole steps when nothing nonlinear happens
+      log_events: true  # keep a per-control-sample log (t, |v_source|, |v_t|, i_q, |i_r|, crowbar) while in detailed mode: the LVRT judgement uses it (see event_log)
       settle_s: 0.3  # time after a detailed-mode event before fast mode resumes [s]
