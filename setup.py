@@ -59,6 +59,8 @@ setup(
         "rainflow>=3.2,<4",
         "pymavlink>=2.4.40",
         "allantools>=2019.9",
+        # compiled hot paths (BEM, quadrotor plant); every kernel has a numpy fallback
+        "numba>=0.60",
     ],
     extras_require={
         # On a ROS 2 Jazzy machine these come from the distribution instead.

@@ -219,17 +219,50 @@ class FlightwindNode(Node):
             os.replace(tmp, path)
 
 
-def run_node(cls: type[FlightwindNode], args: list[str] | None = None) -> int:
-    """Run one node until SIGINT/SIGTERM (rclpy's handlers), with EventsExecutor; return an exit code.
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the spin loop checks it between callbacks."""
 
+    def __init__(self):
+        self.stop = False
+        self.signal = None
+
+    def install(self) -> None:
+        import signal
+
+        def handler(signum, _frame):
+            self.stop = True
+            self.signal = signal.Signals(signum).name
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+
+def make_executor():
+    """EventsExecutor (2-3x the single-threaded executor's throughput here), else single-threaded."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+
+
+def run_node(cls: type[FlightwindNode], args: list[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM; return an exit code.
+
+    rclpy's own signal handlers are not installed: with them, ``EventsExecutor.spin()``
+    neither returns on SIGINT nor idles (measured: 90 % CPU for a 10 Hz timer). Instead
+    Python handlers set a flag checked between ``spin_once`` calls, so shutdown is clean
+    (``finish()`` closes files, stats are written) on SIGINT and SIGTERM alike.
     A bad parameter exits with code 2 and one line naming the file, parameter, value and
     allowed range; a SimulationError exits with code 3.
     """
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+    flag = StopFlag()
+    flag.install()
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl rejects malformed --ros-args / parameter files here
         print(f"{cls.NODE_NAME}: cannot start: {exc}", file=sys.stderr, flush=True)
         return 2
@@ -237,21 +270,17 @@ def run_node(cls: type[FlightwindNode], args: list[str] | None = None) -> int:
     rc = 0
     try:
         node = cls()
-        try:
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        except ImportError:  # pragma: no cover - older rclpy
-            from rclpy.executors import SingleThreadedExecutor
-            executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        while not flag.stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ConfigError as exc:
         print(f"{cls.NODE_NAME}: configuration error: {exc}", file=sys.stderr, flush=True)
         rc = 2
     except SimulationError as exc:
         print(f"{cls.NODE_NAME}: simulation stopped: {exc}", file=sys.stderr, flush=True)
         rc = 3
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:
         pass
     finally:
         if node is not None:

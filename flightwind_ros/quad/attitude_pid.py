@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
+import numpy as np
+
 from flightwind_ros.core.params import Param
 
 ATTITUDE_PID_PARAMS = [
@@ -53,10 +55,19 @@ def quaternion_error(q: Sequence[float], qd: Sequence[float]) -> tuple:
 
 
 class AttitudePID:
-    """Three-axis attitude PID stepped at ``1/attitude.rate_hz``; :meth:`step` returns body torque (N m)."""
+    """Three-axis attitude PID stepped at ``1/attitude.rate_hz``; :meth:`step` returns body torque (N m).
 
-    def __init__(self, params: Mapping, inertia_kg_m2):
+    ``engine="numba"`` (default when available) runs :func:`.control_kernels.attitude_pid_step` over the
+    parameter/state arrays :attr:`params_array` / :attr:`state_array`; ``"python"`` the readable
+    :meth:`_step_reference` (identical arithmetic).
+    """
+
+    def __init__(self, params: Mapping, inertia_kg_m2, engine: str | None = None):
+        from flightwind_ros.quad import control_kernels as ck
+        from flightwind_ros.quad.jit import check_engine
+
         p = self.p = dict(params)
+        self.engine = check_engine(engine)
         self.dt_s = dt = 1.0 / p["attitude.rate_hz"]
         self.kp = list(p["attitude.kp"])
         self.ki = list(p["attitude.ki"])
@@ -78,32 +89,77 @@ class AttitudePID:
         self.kb = kb
         self.J = [[float(inertia_kg_m2[i][j]) for j in range(3)] for i in range(3)]
         self.gyro = bool(p["attitude.gyroscopic_compensation"])
+        mode = {"none": ck.MODE_NONE, "backcalc": ck.MODE_BACKCALC, "clamp": ck.MODE_CLAMP}[self.mode]
+        self.params_array = np.array(self.kp + self.ki + [self.a] + self.b + self.u_max + self.kb + [mode, dt]
+                                     + [x for row in self.J for x in row] + [1.0 if self.gyro else 0.0])
+        assert self.params_array.size == ck.AP_N
+        self.state_array = np.zeros(ck.AS_N)
+        self._k = ck.attitude_pid_step
+        self._out = np.zeros(3)
         self.reset()
+
+    # state views (the arrays are the state; these names are the public API)
+    @property
+    def i_term(self) -> np.ndarray:
+        """Integrator per axis (rad/s², view)."""
+        return self.state_array[0:3]
+
+    @property
+    def d_term(self) -> np.ndarray:
+        """Filtered derivative per axis (rad/s², view)."""
+        return self.state_array[3:6]
+
+    @property
+    def e_prev(self):
+        """Previous error vector (None before the first sample)."""
+        s = self.state_array
+        return tuple(s[6:9].tolist()) if s[9] != 0.0 else None
+
+    @property
+    def alpha_cmd(self) -> tuple:
+        """Last commanded angular acceleration (rad/s², after saturation)."""
+        return tuple(self.state_array[10:13].tolist())
+
+    @property
+    def error(self) -> tuple:
+        """Last attitude error vector (rad)."""
+        return tuple(self.state_array[13:16].tolist())
+
+    @property
+    def saturated(self) -> bool:
+        """Any axis saturated in the last sample."""
+        return bool(self.state_array[16] != 0.0)
 
     def reset(self) -> None:
         """Clear integrators and derivative memory."""
-        self.i_term = [0.0, 0.0, 0.0]
-        self.d_term = [0.0, 0.0, 0.0]
-        self.e_prev = None
-        self.alpha_cmd = (0.0, 0.0, 0.0)
-        self.error = (0.0, 0.0, 0.0)
-        self.saturated = False
+        self.state_array[:] = 0.0
 
     def step(self, q, omega, qd, alpha_ff=(0.0, 0.0, 0.0)) -> tuple:
         """Torque (N m, body FLU) driving attitude ``q`` (wxyz) with rate ``omega`` (rad/s) to ``qd``."""
+        if self.engine == "numba" and not any(alpha_ff):
+            o = self._out
+            self._k(float(q[0]), float(q[1]), float(q[2]), float(q[3]), float(omega[0]), float(omega[1]),
+                    float(omega[2]), float(qd[0]), float(qd[1]), float(qd[2]), float(qd[3]),
+                    self.params_array, self.state_array, o)
+            return tuple(o.tolist())
+        return self._step_reference(q, omega, qd, alpha_ff)
+
+    def _step_reference(self, q, omega, qd, alpha_ff=(0.0, 0.0, 0.0)) -> tuple:
+        """The readable PID step (reference for the compiled kernel)."""
+        st = self.state_array
         e = quaternion_error(q, qd)
-        self.error = e
         ep = self.e_prev if self.e_prev is not None else e
-        self.e_prev = e
+        i_term = st[0:3].tolist()
+        d_term = st[3:6].tolist()
         dt, a = self.dt_s, self.a
         out = [0.0, 0.0, 0.0]
         sat_any = False
         mode = self.mode
         for i in range(3):
             ei = e[i]
-            d = a * self.d_term[i] + self.b[i] * (ei - ep[i])
-            self.d_term[i] = d
-            v = self.kp[i] * ei + self.i_term[i] + d + alpha_ff[i]
+            d = a * d_term[i] + self.b[i] * (ei - ep[i])
+            d_term[i] = d
+            v = self.kp[i] * ei + i_term[i] + d + alpha_ff[i]
             um = self.u_max[i]
             u = um if v > um else (-um if v < -um else v)
             di = self.ki[i] * ei * dt
@@ -113,10 +169,15 @@ class AttitudePID:
                     di += self.kb[i] * (u - v) * dt
                 elif mode == "clamp" and di * (v - u) > 0:
                     di = 0.0
-            self.i_term[i] += di
+            i_term[i] += di
             out[i] = u
-        self.saturated = sat_any
-        self.alpha_cmd = tuple(out)
+        st[0:3] = i_term
+        st[3:6] = d_term
+        st[6:9] = e
+        st[9] = 1.0
+        st[10:13] = out
+        st[13:16] = e
+        st[16] = 1.0 if sat_any else 0.0
         J = self.J
         ax, ay, az = out
         tx = J[0][0] * ax + J[0][1] * ay + J[0][2] * az

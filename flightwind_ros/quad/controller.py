@@ -108,9 +108,9 @@ def _bw(sys) -> float:
     return float(b) if np.isfinite(b) else float("inf")
 
 
-def attitude_law(p: Mapping, inertia):
+def attitude_law(p: Mapping, inertia, engine: str | None = None):
     """The attitude law object named by ``attitude.law``."""
-    return SlidingModeAttitude(p, inertia) if p["attitude.law"] == "sliding_mode" else AttitudePID(p, inertia)
+    return SlidingModeAttitude(p, inertia) if p["attitude.law"] == "sliding_mode" else AttitudePID(p, inertia, engine)
 
 
 def loop_analysis(p: Mapping, vehicle) -> dict:
@@ -188,21 +188,30 @@ def check_bandwidth_rule(p: Mapping, vehicle, analysis: dict | None = None) -> d
 # the controller
 # ------------------------------------------------------------------------------------------------
 class QuadController:
-    """The discrete flight controller; :meth:`step` is called every attitude sample."""
+    """The discrete flight controller; :meth:`step` is called every attitude sample.
 
-    def __init__(self, params: Mapping, vehicle, check_bandwidth: bool = True):
+    Its sample state (filtered battery voltage, collective thrust, desired attitude, torque,
+    throttles, sample counter) lives in :attr:`state_array` (layout ``control_kernels.CS_*``) so
+    the batch runner's compiled loop and this object share it; the public attributes are views.
+    """
+
+    def __init__(self, params: Mapping, vehicle, check_bandwidth: bool = True, engine: str | None = None):
+        from flightwind_ros.quad import control_kernels as ck
+        from flightwind_ros.quad.jit import check_engine
+
         self.p = p = dict(params)
         self.vehicle = vehicle
+        self.engine = check_engine(engine)
         self.dt_s = 1.0 / p["attitude.rate_hz"]
         self.pos_dt_s = 1.0 / p["position.rate_hz"]
         self.n_pos = int(round(p["attitude.rate_hz"] / p["position.rate_hz"]))
         self.analysis = check_bandwidth_rule(p, vehicle) if check_bandwidth else None
-        self.mixer = Mixer(vehicle, p["mixer.min_thrust_fraction"])
+        self.mixer = Mixer(vehicle, p["mixer.min_thrust_fraction"], engine=self.engine)
         self.type = p["type"]
         m, g = vehicle.total_mass_kg, vehicle.gravity_m_s2
         if self.type == "cascade":
             self.position = LQRPositionController(p, m, g, 4 * self.mixer.f_max)
-            self.attitude = attitude_law(p, vehicle.inertia_kg_m2)
+            self.attitude = attitude_law(p, vehicle.inertia_kg_m2, self.engine)
             self.full = None
         else:
             self.position = None
@@ -210,7 +219,67 @@ class QuadController:
             self.full = FullStateLQR(p, m, g, vehicle.inertia_kg_m2, self.dt_s)
         tau_v = p["battery_voltage_filter_s"]
         self._v_alpha = math.exp(-self.dt_s / tau_v) if tau_v > 0 else 0.0
+        self.state_array = np.zeros(ck.CS_N)
+        #: True when the attitude sample can run as the compiled kernel (cascade + PID, numba engine)
+        self.compiled_inner = (self.engine == "numba" and self.type == "cascade"
+                               and isinstance(self.attitude, AttitudePID))
+        self._kfilt = ck.controller_filter_voltage
+        self._kinner = ck.controller_inner
         self.reset()
+
+    # ----- public state (views of state_array)
+    @property
+    def _k(self) -> int:
+        return int(self.state_array[13])
+
+    @_k.setter
+    def _k(self, value) -> None:
+        self.state_array[13] = value
+
+    @property
+    def thrust_n(self) -> float:
+        """Collective thrust command (N)."""
+        return float(self.state_array[1])
+
+    @thrust_n.setter
+    def thrust_n(self, value) -> None:
+        self.state_array[1] = value
+
+    @property
+    def qd(self) -> tuple:
+        """Desired attitude (wxyz) from the position loop."""
+        return tuple(self.state_array[2:6].tolist())
+
+    @qd.setter
+    def qd(self, value) -> None:
+        self.state_array[2:6] = value
+
+    @property
+    def torque(self) -> tuple:
+        """Body torque command (N m)."""
+        return tuple(self.state_array[6:9].tolist())
+
+    @torque.setter
+    def torque(self, value) -> None:
+        self.state_array[6:9] = value
+
+    @property
+    def throttle(self) -> list:
+        """The four throttles of the last sample."""
+        return self.state_array[9:13].tolist()
+
+    @throttle.setter
+    def throttle(self, value) -> None:
+        self.state_array[9:13] = value
+
+    @property
+    def v_batt(self) -> float:
+        """Filtered battery voltage (V)."""
+        return float(self.state_array[0])
+
+    @v_batt.setter
+    def v_batt(self, value) -> None:
+        self.state_array[0] = value
 
     def reset(self, v_batt_v: float | None = None) -> None:
         """Clear every integrator and the sample counter."""
@@ -225,19 +294,28 @@ class QuadController:
             if part is not None:
                 part.reset()
 
+    def position_sample_due(self) -> bool:
+        """True when the next :meth:`step` runs the position loop."""
+        return self._k % self.n_pos == 0
+
     def step(self, t_s: float, pos, vel, q, omega, ref: Reference, v_batt_v: float) -> list:
         """One attitude sample at time ``t_s``: state (truth or estimate) + reference -> four throttles.
 
         ``pos, vel`` world ENU (m, m/s), ``q`` wxyz body->world, ``omega`` body rate (rad/s),
         ``v_batt_v`` the measured battery voltage (V, low-pass filtered here).
         """
+        if self.compiled_inner:
+            a = self._kfilt(float(v_batt_v), self._v_alpha, self.state_array)
+            if self._k % self.n_pos == 0:
+                self._position_sample(a, pos, vel, q, ref)
+            self._kinner(float(q[0]), float(q[1]), float(q[2]), float(q[3]), float(omega[0]), float(omega[1]),
+                         float(omega[2]), self.state_array, self.attitude.params_array, self.attitude.state_array,
+                         self.mixer.params_array, self.mixer.state_array)
+            return self.throttle
         self.v_batt = a = self._v_alpha * self.v_batt + (1.0 - self._v_alpha) * v_batt_v
         if self.type == "cascade":
             if self._k % self.n_pos == 0:
-                self.mixer.set_voltage(a)
-                self.position.set_max_thrust(4 * self.mixer.f_max)
-                self.thrust_n, self.qd = self.position.step(pos, vel, q, ref.position_m, ref.velocity_m_s,
-                                                            ref.acceleration_m_s2, ref.yaw_rad)
+                self._position_sample(a, pos, vel, q, ref)
             self.torque = self.attitude.step(q, omega, self.qd)
             thrust = self.thrust_n
         else:
@@ -250,3 +328,9 @@ class QuadController:
         tx, ty, tz = self.torque
         self.throttle = self.mixer.mix(thrust, tx, ty, tz)
         return self.throttle
+
+    def _position_sample(self, v_filtered: float, pos, vel, q, ref: Reference) -> None:
+        self.mixer.set_voltage(v_filtered)
+        self.position.set_max_thrust(4 * self.mixer.f_max)
+        self.thrust_n, self.qd = self.position.step(pos, vel, q, ref.position_m, ref.velocity_m_s,
+                                                    ref.acceleration_m_s2, ref.yaw_rad)

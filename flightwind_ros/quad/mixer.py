@@ -23,13 +23,22 @@ import numpy as np
 
 
 class Mixer:
-    """X (or any 4-rotor) mixer built from a :class:`~flightwind_ros.quad.vehicle.Vehicle`."""
+    """X (or any 4-rotor) mixer built from a :class:`~flightwind_ros.quad.vehicle.Vehicle`.
 
-    def __init__(self, vehicle, min_thrust_fraction: float = 0.02):
+    ``engine="numba"`` (default when available) runs :func:`.control_kernels.mixer_mix` over
+    :attr:`params_array` / :attr:`state_array`; ``"python"`` the readable :meth:`allocate` /
+    :meth:`throttle_for_thrust` reference.
+    """
+
+    def __init__(self, vehicle, min_thrust_fraction: float = 0.02, engine: str | None = None):
+        from flightwind_ros.quad import control_kernels as ck
+        from flightwind_ros.quad.jit import check_engine
+
         pos = np.asarray(vehicle.rotor_positions_m, float)
         spin = np.asarray(vehicle.rotor_spin, float)
         if pos.shape != (4, 3):
             raise ValueError("the mixer handles 4 rotors")
+        self.engine = check_engine(engine)
         c = vehicle.torque_coefficient / vehicle.k1
         self.M = np.vstack([np.ones(4), pos[:, 1], -pos[:, 0], -spin * c])
         self.Minv = np.linalg.inv(self.M)
@@ -40,10 +49,48 @@ class Mixer:
         self.r, self.i0 = v.resistance_ohm, v.no_load_current_a
         self.max_thrust_cap = v.max_thrust_n
         self.min_thrust_fraction = min_thrust_fraction
+        self.params_array = np.array([x for col in self._cols for x in col]
+                                     + [self.k1, self.k2, self.kq, self.kt, self.ke, self.r, self.i0])
+        self.state_array = np.zeros(ck.MS_N)
+        self.state_array[ck.MS_YAW] = 1.0
+        self._kmix = ck.mixer_mix
+        self._thr = np.zeros(4)
         self.set_voltage(v.nominal_voltage_v)
-        self.saturated = False
-        self.thrusts_n = (0.0,) * 4
-        self.yaw_scale = 1.0
+
+    # state views (public names)
+    @property
+    def v_batt(self) -> float:
+        """Battery voltage used for the throttles (V)."""
+        return float(self.state_array[0])
+
+    @property
+    def f_max(self) -> float:
+        """Thrust ceiling per rotor at :attr:`v_batt` (N)."""
+        return float(self.state_array[1])
+
+    @property
+    def f_min(self) -> float:
+        """Idle thrust per rotor (N)."""
+        return float(self.state_array[2])
+
+    @property
+    def saturated(self) -> bool:
+        """The last allocation had to desaturate."""
+        return bool(self.state_array[3] != 0.0)
+
+    @saturated.setter
+    def saturated(self, value) -> None:
+        self.state_array[3] = 1.0 if value else 0.0
+
+    @property
+    def yaw_scale(self) -> float:
+        """Fraction of the commanded yaw torque kept in the last allocation."""
+        return float(self.state_array[4])
+
+    @property
+    def thrusts_n(self) -> tuple:
+        """Per-rotor thrusts (N) of the last allocation."""
+        return tuple(self.state_array[5:9].tolist())
 
     def max_rotor_thrust_n(self, v_batt: float) -> float:
         """Full-throttle steady thrust of one rotor at ``v_batt`` (scalar form of Vehicle.max_thrust_per_rotor_n)."""
@@ -56,12 +103,15 @@ class Mixer:
 
     def set_voltage(self, v_batt: float) -> None:
         """Update the battery voltage used for throttles and the thrust ceiling."""
-        self.v_batt = max(v_batt, 1e-3)
-        self.f_max = self.max_rotor_thrust_n(self.v_batt)
-        self.f_min = self.min_thrust_fraction * self.f_max
+        st = self.state_array
+        vb = max(v_batt, 1e-3)
+        fm = self.max_rotor_thrust_n(vb)
+        st[0] = vb
+        st[1] = fm
+        st[2] = self.min_thrust_fraction * fm
 
     def allocate(self, thrust_n: float, tx: float, ty: float, tz: float) -> tuple:
-        """Per-rotor thrusts (N) within [f_min, f_max] after desaturation."""
+        """Per-rotor thrusts (N) within [f_min, f_max] after desaturation (readable reference)."""
         cols = self._cols
         rp = [cols[i][0] * thrust_n + cols[i][1] * tx + cols[i][2] * ty for i in range(4)]
         yw = [cols[i][3] * tz for i in range(4)]
@@ -98,9 +148,10 @@ class Mixer:
             if yaw_scale < 1.0:
                 sat = True
         out = tuple(min(max(f + yaw_scale * y, lo), hi) for f, y in zip(rp, yw))
-        self.saturated = sat
-        self.yaw_scale = yaw_scale
-        self.thrusts_n = out
+        st = self.state_array
+        st[3] = 1.0 if sat else 0.0
+        st[4] = yaw_scale
+        st[5:9] = out
         return out
 
     def throttle_for_thrust(self, thrust_n: float) -> float:
@@ -113,6 +164,10 @@ class Mixer:
 
     def mix(self, thrust_n: float, tx: float, ty: float, tz: float) -> list:
         """Throttles (4, in [0, 1]) for collective thrust (N) and body torque (N m)."""
+        if self.engine == "numba":
+            self._kmix(float(thrust_n), float(tx), float(ty), float(tz), self.params_array, self.state_array,
+                       self._thr)
+            return self._thr.tolist()
         f = self.allocate(thrust_n, tx, ty, tz)
         return [self.throttle_for_thrust(fi) for fi in f]
 

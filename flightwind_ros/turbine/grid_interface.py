@@ -210,6 +210,7 @@ class GridInterface:
         self.if_lim = v["gsc.current_limit_pu"]
         self.m_max = v["rsc.modulation_max"]
         self.r_cb = v["crowbar.resistance_pu"]
+        self.crowbar_energy_rating_j = v["crowbar.energy_rating_j"]
         self.r_ch = v["chopper.resistance_ohm"]
         self.vdc_trip = v["dc_link.trip_v"]
         self.q_ref = v["control.stator_q_ref_pu"]

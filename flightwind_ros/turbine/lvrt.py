@@ -26,9 +26,11 @@ Active current is limited to what the rotor-current limit leaves (reactive prior
 Ride-through curve (default: the classic E.ON / FERC-style curve): the turbine must stay
 connected while the voltage is above the piecewise-linear curve through
 ``(0 s, 0.2 pu), (0.625 s, 0.2 pu), (3.0 s, 0.9 pu)`` after the dip start, and 0.9 pu after it.
-The required reactive-current response time is ``lvrt.response_time_s`` (default 60 ms,
-the upper end of the 40-60 ms the codes ask): time from the dip start until the
-terminal reactive current is within 10 % (of rated) of the law value and stays there.
+The required reactive-current response time is ``lvrt.response_time_s`` (default 60 ms:
+GB/T 19963 asks the reactive current to reach 90 % of its reference within 75 ms, FGW TR3 /
+VDE-AR-N 4120 a settling time of 60 ms): both the rise time (at >= 90 % of the law from then on)
+and the settling time (within 0.1 pu of the law from then on) must be within it, judged on
+one-cycle (20 ms) means from the dip start to the fault clearance (:func:`judge_ride_through`).
 """
 from __future__ import annotations
 
@@ -235,14 +237,25 @@ class LVRTController:
 
 def judge_ride_through(t_s, v_pu, tripped, iq_pu, dip_start_s: float, s: LVRTSettings,
                        iq_law_pu=None, dip_end_s: float | None = None, measure_window_s: float = 0.02,
-                       v_law_pu=None) -> dict:
+                       v_law_pu=None, band_pu: float = 0.1) -> dict:
     """Judge a recorded dip against the curve and the reactive-current requirement.
 
-    ``t_s, v_pu, tripped, iq_pu``: arrays of time, terminal RMS voltage, trip flag and terminal
-    reactive current. ``iq_law_pu``: law value at each sample (default: from ``v_pu``).
+    ``t_s, v_pu, tripped, iq_pu``: arrays of time, voltage for the curve (the imposed grid-side
+    voltage, or an RMS measurement of it), trip flag and terminal reactive current (pu of rated,
+    capacitive +). ``v_law_pu``: the voltage the law is evaluated on (the terminal voltage;
+    default ``v_pu``), or ``iq_law_pu`` the law value at each sample. Both the current and the
+    law voltage are one-cycle causal means (``measure_window_s``, 20 ms at 50 Hz, as the
+    fundamental-frequency measurement of IEC 61400-21), which also removes the 50 Hz
+    natural-flux ripple. The reactive requirement applies from ``dip_start_s`` to ``dip_end_s``
+    (default: while ``v_pu`` is below the dead band): after the fault clears the law is zero and
+    the recovery transient is not part of it.
+
     Returns ``curve_compliant`` (no trip while V was above the curve), ``above_curve`` (V never
-    below the curve), ``response_time_s`` (time after the dip start from which |Iq - law| <= 0.1 pu
-    for the rest of the dip) and ``response_ok``.
+    below the curve), ``min_margin_pu``, ``rise_time_s`` (dip start until Iq has reached 90 % of
+    the law and keeps it for the rest of the dip: GB/T 19963's response time, made robust to the
+    first-cycle natural-flux spike), ``response_time_s`` (dip start until |Iq - law| <= ``band_pu``
+    for the rest of the dip: the settling time of FGW TR3 / VDE-AR-N 4120) and ``response_ok``
+    (both within ``s.response_time_s``).
     """
     t = np.asarray(t_s, float)
     v = np.asarray(v_pu, float)
@@ -272,15 +285,21 @@ def judge_ride_through(t_s, v_pu, tripped, iq_pu, dip_start_s: float, s: LVRTSet
     dip = (t >= dip_start_s) & (v < s.deadband_pu if s.law == "grid_code" else v < 0.9)
     if dip_end_s is not None:
         dip = (t >= dip_start_s) & (t < dip_end_s)
-    resp = math.inf
+    resp = rise = math.inf
     if np.any(dip):
         t_dip = t[dip]
-        ok = np.abs(iq[dip] - law[dip]) <= 0.1
+        ok = np.abs(iq[dip] - law[dip]) <= band_pu
         bad = np.nonzero(~ok)[0]
         if bad.size == 0:
             resp = float(t_dip[0] - dip_start_s)
         elif bad[-1] + 1 < t_dip.size:
             resp = float(t_dip[bad[-1] + 1] - dip_start_s)
+        below = np.nonzero(iq[dip] < 0.9 * law[dip])[0]
+        if below.size == 0:
+            rise = float(t_dip[0] - dip_start_s)
+        elif below[-1] + 1 < t_dip.size:
+            rise = float(t_dip[below[-1] + 1] - dip_start_s)
     return {"curve_compliant": bool(compliant), "above_curve": bool(np.all(above[in_window])),
             "min_margin_pu": float(np.min((v - curve)[in_window])) if np.any(in_window) else float("nan"),
-            "response_time_s": resp, "response_ok": bool(resp <= s.response_time_s)}
+            "rise_time_s": rise, "response_time_s": resp, "required_response_time_s": s.response_time_s,
+            "response_ok": bool(resp <= s.response_time_s and rise <= s.response_time_s)}

@@ -40,7 +40,8 @@ CHANNELS = ("t_s", "wind_m_s", "rotor_speed_rad_s", "gen_speed_rad_s", "pitch_ra
             "gen_torque_nm", "torque_command_nm", "aero_torque_nm", "shaft_torque_nm", "thrust_n",
             "power_aero_w", "power_elec_w", "tower_top_m", "tower_base_moment_nm", "region")
 GRID_CHANNELS = ("v_grid_pu", "v_rms_pu", "p_grid_w", "q_grid_var", "i_rotor_pu", "i_q_pu", "v_dc_v",
-                 "crowbar_on", "chopper_on", "lvrt_active", "tripped")
+                 "crowbar_on", "chopper_on", "lvrt_active", "tripped", "v_source_pu", "i_converter_pu",
+                 "e_crowbar_j")
 
 
 @dataclass
@@ -160,6 +161,7 @@ class TurbineSimulation:
         self.t_s = 0.0
         self.wall_s = 0.0
         self.dip_start_s = None
+        self.dip_end_s = None          # end of the reactive-current requirement (voltage back above 0.9 pu)
 
     def initialise(self, op: OperatingPoint | None = None, speed_factor: float = 1.0,
                    pitch_offset_rad: float = 0.0) -> OperatingPoint:
@@ -253,20 +255,61 @@ class TurbineSimulation:
         m["wall_s"] = self.wall_s
         grid = getattr(self.generator, "grid", None)
         if grid is not None and "v_rms_pu" in series:
-            m["electrical"] = {"v_grid_min_pu": float(np.min(series["v_grid_pu"])),
-                               "i_rotor_max_pu": float(np.max(series["i_rotor_pu"])),
-                               "rotor_current_limit_pu": grid.ir_lim,
-                               "tripped": bool(np.any(series["tripped"] > 0.5)),
-                               "crowbar_fired": bool(np.any(series["crowbar_on"] > 0.5))}
+            m["electrical"] = self._electrical_metrics(series, grid)
             if self.dip_start_s is not None:
-                from flightwind_ros.turbine.lvrt import judge_ride_through
-
-                verdict = judge_ride_through(series["t_s"], series["v_rms_pu"], series["tripped"] > 0.5,
-                                             series["i_q_pu"], self.dip_start_s, grid.lvrt_settings)
-                verdict["rotor_current_within_limit"] = m["electrical"]["i_rotor_max_pu"] <= grid.ir_trip
-                verdict["ride_through"] = bool(verdict["curve_compliant"] and not m["electrical"]["tripped"])
-                m["lvrt"] = verdict
+                m["lvrt"] = self._lvrt_verdict(series, grid, m)
         return m
+
+
+    @staticmethod
+    def _electrical_metrics(series: dict, grid) -> dict:
+        """Peaks of the electrical run; converter/winding peaks are the grid interface's 4 kHz values."""
+        return {"v_grid_min_pu": float(np.min(series["v_grid_pu"])),
+                "i_rotor_max_pu": float(np.max(series["i_rotor_pu"])),          # winding, recorded samples
+                "i_rotor_winding_peak_pu": grid.peak_rotor_current_pu,           # winding, every control sample
+                "i_converter_peak_pu": grid.peak_converter_current_pu,           # RSC while conducting
+                "rotor_current_limit_pu": grid.ir_lim,
+                "converter_trip_current_pu": grid.ir_trip,
+                "crowbar_energy_j": grid.e_crowbar_j,
+                "crowbar_energy_rating_j": grid.crowbar_energy_rating_j,
+                "crowbar_firings": grid.lvrt.crowbar_firings,
+                "v_dc_max_v": float(np.max(series["v_dc_v"])),
+                "tripped": bool(np.any(series["tripped"] > 0.5)),
+                "trip_reason": grid.trip_reason,
+                "crowbar_fired": bool(np.any(series["crowbar_on"] > 0.5)) or grid.lvrt.crowbar_firings > 0}
+
+    def _lvrt_verdict(self, series: dict, grid, m: dict) -> dict:
+        """Ride-through judgement of a programmed dip (:func:`~flightwind_ros.turbine.lvrt.judge_ride_through`).
+
+        Curve: the imposed grid-side voltage (``v_source_pu``) against the trip flag over the whole run.
+        Reactive current: the grid interface's per-sample event log (4 kHz, one-cycle means) when
+        present, else the recorded series; law on the terminal voltage, from the dip start to the
+        fault clearance. The recorded electrical outputs of step k are the state at the *end* of
+        that step, hence the time shift by one step.
+        """
+        from flightwind_ros.turbine.lvrt import judge_ride_through
+
+        e = m["electrical"]
+        t_el = series["t_s"] + self.dt_s
+        v_curve = series["v_source_pu"] if "v_source_pu" in series else series["v_rms_pu"]
+        verdict = judge_ride_through(t_el, v_curve, series["tripped"] > 0.5, series["i_q_pu"], self.dip_start_s,
+                                     grid.lvrt_settings, v_law_pu=series["v_grid_pu"], dip_end_s=self.dip_end_s)
+        log = np.asarray(grid.event_log, float)
+        source = "recorded series (one controller step)"
+        if log.ndim == 2 and log.shape[0] > 10 and log[0, 0] <= self.dip_start_s:
+            tl, vs, vt, iq = log[:, 0], log[:, 1], log[:, 2], log[:, 3]
+            hr = judge_ride_through(tl, vs, np.zeros(tl.size, bool), iq, self.dip_start_s, grid.lvrt_settings,
+                                    v_law_pu=vt, dip_end_s=self.dip_end_s)
+            for k in ("rise_time_s", "response_time_s", "response_ok"):
+                verdict[k] = hr[k]
+            source = "grid-interface event log (every control sample)"
+        verdict["reactive_response_from"] = source
+        verdict["converter_current_within_limit"] = bool(e["i_converter_peak_pu"] < grid.ir_trip)
+        verdict["crowbar_energy_within_rating"] = bool(e["crowbar_energy_j"] <= grid.crowbar_energy_rating_j)
+        verdict["rotor_current_within_limit"] = bool(verdict["converter_current_within_limit"]
+                                                     and verdict["crowbar_energy_within_rating"])
+        verdict["ride_through"] = bool(verdict["curve_compliant"] and not e["tripped"])
+        return verdict
 
 
 def write_outputs(out_dir, series: dict, metrics: dict, fmt: str = "npz") -> dict:
@@ -438,7 +481,12 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
                             unsteady=unsteady, record_every=s["record_every"], rotor_radius_m=radius,
                             air_density=rho)
     if sc.grid["dip_enabled"]:
-        sim.dip_start_s = sc.grid["dip_start_s"]
+        g = sc.grid
+        sim.dip_start_s = g["dip_start_s"]
+        # the law asks for reactive current while V < 0.9 pu: the dip plus the part of the recovery ramp below it
+        r = g["dip_retained_pu"]
+        ramp_below = g["dip_recovery_s"] * max(0.0, 0.9 - r) / (1.0 - r) if r < 1.0 else 0.0
+        sim.dip_end_s = g["dip_start_s"] + g["dip_duration_s"] + ramp_below
     op = sim.initialise(speed_factor=s["initial_speed_factor"],
                         pitch_offset_rad=math.radians(s["initial_pitch_offset_deg"]))
     series = sim.run(dur, progress=progress)
