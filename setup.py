@@ -22,7 +22,6 @@ NODES = [
     "grid_interface",
     "bag_recorder",
     "bag_replay",
-    "mavlink_bridge",
 ]
 
 

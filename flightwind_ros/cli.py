@@ -32,7 +32,6 @@ COMMAND_MODULES = [
     "flightwind_ros.turbine.sim_cli",       # flightwind sim turbine, tune turbine
     "flightwind_ros.graph.cli",             # flightwind run
     "flightwind_ros.analysis.cli",          # flightwind analyze|replay|compare|export
-    "flightwind_ros.mavlink.cli",           # flightwind mavlink ...
 ]
 
 GROUPS = {

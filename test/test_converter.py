@@ -114,3 +114,46 @@ def test_fast_equals_detailed():
     assert np.allclose(a[:, 3], b[:, 3], atol=0.5)
     # the torque follows its ramp: electromagnetic torque within 1 % of the last reference
     assert a[-1, 0] == pytest.approx(30000.0 + 100.0 * 59, rel=0.01)
+
+
+def test_speed_table_error_matches_the_cubic_interpolation_bound():
+    """4-point Lagrange on a uniform grid: |e| <= (9/16) h^4 max|d4f/dw4| / 24, attained near the midpoints."""
+    from flightwind_ros.turbine.grid_interface import SpeedTable
+
+    k, h = 5.0, 0.02
+    tab = SpeedTable(lambda w: np.array([math.sin(k * w), math.cos(k * w)]), h)
+    w = np.linspace(0.6, 1.4, 2001)
+    err = max(np.max(np.abs(tab(x) - [math.sin(k * x), math.cos(k * x)])) for x in w)
+    bound = 9.0 / 16.0 * h ** 4 * k ** 4 / 24.0
+    assert 0.3 * bound < err <= bound
+    assert tab.max_midpoint_error <= bound
+
+
+def test_speed_table_of_the_network_matrices_against_exact_discretisation():
+    """Interpolated one-sample plant and lifted 10 ms closed loop vs exact expm at 20 speeds in 0.6-1.4 pu."""
+    gi = GridInterface.from_config(None, overrides={"sim.speed_bin_pu": 0.02})
+    rng = np.random.default_rng(3)
+    worst_s = worst_l = 0.0
+    for wr in rng.uniform(0.6, 1.4, 20):
+        w_gen = wr * gi.p.omega_sync_mech
+        s = gi._sampled_at(w_gen, False)
+        ex = gi._split(gi._sampled_block(wr, False))
+        worst_s = max(worst_s, float(np.max(np.abs(s.phi - ex.phi))), float(np.max(np.abs(s.gam - ex.gam))))
+        f, g = gi._lifted_at(w_gen, 40)
+        ex_l = gi._lifted_block(wr, 40)
+        n = f.shape[0]
+        worst_l = max(worst_l, float(np.max(np.abs(f - ex_l[:n, :n]))), float(np.max(np.abs(g - ex_l[:n, n:]))))
+    assert worst_s < 1e-10, worst_s            # elements O(1)
+    assert worst_l < 1e-9, worst_l             # elements up to ~14
+    assert gi.interpolation_error() < 1e-10
+
+
+def test_gsc_full_model_margin_with_filtered_voltage_feedforward():
+    """The GSC's terminal-voltage feed-forward closes a loop through the grid reactance (v_t depends on
+    i_f): unfiltered the full-model positive-sequence PM is below 45 deg; the 50 Hz low-pass restores it."""
+    m = GridInterface.from_config(None).complex_vector_loop(RATED_W, "gsc")
+    assert len(m["pos_phase_margin_deg"]) == 1 and m["pos_phase_margin_deg"][0] > 45.0, m
+    assert m["pos_bandwidth_hz"] >= 100.0
+    assert all(pm > 45.0 for pm in m["neg_phase_margin_deg"])
+    raw = GridInterface.from_config(None, overrides={"gsc.vt_filter_hz": 0.0}).complex_vector_loop(RATED_W, "gsc")
+    assert raw["pos_phase_margin_deg"][0] < 45.0

@@ -107,6 +107,12 @@ def test_lvrt_rotor_current_and_dc_link_within_limits(dip20):
     assert gi.peak_converter_current_pu < gi.ir_trip           # converter never above its 2 pu trip
     assert np.max(r["vdc"]) < gi.vdc_trip
     assert gi.peak_rotor_current_pu > gi.ir_trip               # the winding current the crowbar took over
+    # crowbar resistor energy = integral of R_cb |i_r|^2 over the crowbar samples of the 4 kHz event log
+    log = np.array(gi.event_log, float)
+    cb = log[:, 5] > 0.5
+    e_log = gi.r_cb * gi.p.s_base_va * np.sum(log[cb, 4] ** 2) * gi.ts
+    assert gi.e_crowbar_j == pytest.approx(e_log, rel=0.05)
+    assert 0.0 < gi.e_crowbar_j < gi.crowbar_energy_rating_j
     # after the dip: back to normal operation, crowbar off, torque reference held again
     assert not r["cb"][-1]
     assert r["v"][-1] == pytest.approx(1.0, abs=0.01)

@@ -107,19 +107,138 @@ def test_mppt_table_mode_tracks_the_optimum(rotor_table):
     assert m["cp_at_mean_wind"] == pytest.approx(cp_max, abs=0.01)
 
 
-def test_lvrt_full_turbine(tmp_path):
+@pytest.fixture(scope="module")
+def lvrt_run(tmp_path_factory):
+    """Full turbine (BEM table, drivetrain, tower, pitch, controller, DFIG + converters + grid) through the
+    20 % / 625 ms dip of ``turbine_lvrt.yaml`` at 13 m/s (5 MW before the dip)."""
     pytest.importorskip("flightwind_ros.turbine.grid_interface")
-    m = run_scenario(load_scenario("config/scenarios/turbine_lvrt.yaml"), duration_s=6.0, out_dir=tmp_path)
-    s = m.pop("_series")
-    assert m["lvrt"]["ride_through"] and m["lvrt"]["curve_compliant"]
-    assert not m["electrical"]["tripped"]
-    assert m["electrical"]["v_grid_min_pu"] < 0.3  # the dip reached the terminals
-    assert m["rotor_speed_rpm"]["max"] < 1.1 * 12.1  # rotor speed bounded through the dip
+    out = tmp_path_factory.mktemp("lvrt")
+    sc = load_scenario("config/scenarios/turbine_lvrt.yaml")
+    m = run_scenario(sc, duration_s=6.0, out_dir=out)
+    return m, m.pop("_series"), out, sc
+
+
+def test_lvrt_full_turbine_rides_through(lvrt_run):
+    m, s, out, sc = lvrt_run
+    e, j = m["electrical"], m["lvrt"]
+    assert not e["tripped"], e["trip_reason"]
+    assert j["ride_through"] and j["curve_compliant"], j
+    assert e["v_grid_min_pu"] < 0.3, f"the dip must reach the terminals: min {e['v_grid_min_pu']:.3f} pu"
     after = s["t_s"] > 5.0
-    assert np.mean(s["power_elec_w"][after]) == pytest.approx(5e6, rel=0.05)  # back to rated
-    saved = json.loads((tmp_path / "metrics.json").read_text())
-    assert saved["lvrt"]["ride_through"] is True
-    assert (tmp_path / "timeseries.npz").exists()
+    p_after = np.mean(s["power_elec_w"][after])
+    assert p_after == pytest.approx(5e6, rel=0.05), f"back to rated after the dip: {p_after / 1e6:.3f} MW"
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved["lvrt"]["ride_through"] is True and saved["lvrt"]["response_ok"] is True
+    assert (out / "timeseries.npz").exists()
+
+
+def test_lvrt_full_turbine_reactive_current_follows_law(lvrt_run):
+    """Requirement (lvrt.response_time_s = 60 ms, FGW TR3 settling / GB/T 19963 style): from the dip start,
+    the one-cycle terminal reactive current reaches >= 90 % of the law and stays within 0.1 pu of it until
+    the fault clears, within 60 ms; judged on the grid interface's 4 kHz log, law on the terminal voltage."""
+    m, s, _, sc = lvrt_run
+    j = m["lvrt"]
+    req = j["required_response_time_s"]
+    assert req == pytest.approx(0.06)
+    assert "event log" in j["reactive_response_from"]
+    assert j["rise_time_s"] <= req, f"Iq at >= 90 % of the law only {j['rise_time_s'] * 1e3:.1f} ms after the dip"
+    assert j["response_time_s"] <= req, f"Iq within 0.1 pu of the law only {j['response_time_s'] * 1e3:.1f} ms after"
+    assert j["response_ok"]
+    # the recorded 100 Hz series agrees (one-step resolution) -- the runner's own channels, not the log
+    from flightwind_ros.turbine.grid_interface import GridInterface
+    from flightwind_ros.turbine.lvrt import judge_ride_through, reactive_current_law
+
+    settings = GridInterface.from_config(None).lvrt_settings
+    t0, t1 = sc.grid["dip_start_s"], sc.grid["dip_start_s"] + sc.grid["dip_duration_s"]
+    jr = judge_ride_through(s["t_s"] + 0.01, s["v_source_pu"], s["tripped"] > 0.5, s["i_q_pu"], t0, settings,
+                            v_law_pu=s["v_grid_pu"], dip_end_s=t1)
+    assert jr["response_time_s"] <= req + 0.01, f"recorded series: {jr['response_time_s'] * 1e3:.0f} ms"
+    # held through the dip: mean Iq = the law (at its 1 pu cap: V_terminal ~0.3 pu -> 2 (0.9 - 0.3) > 1)
+    el = s["t_s"] + 0.01
+    held = (el > t0 + 0.1) & (el < t1)
+    law = np.array([reactive_current_law(v, settings) for v in s["v_grid_pu"][held]])
+    iq = float(np.mean(s["i_q_pu"][held]))
+    assert iq == pytest.approx(float(np.mean(law)), abs=0.05), f"mean Iq {iq:.3f} pu vs law {np.mean(law):.3f} pu"
+
+
+def test_lvrt_full_turbine_rotor_current_within_limits(lvrt_run):
+    """Converter current vs its trip limit, crowbar energy vs its rating, winding current vs a short circuit.
+
+    The RSC current (rotor current while the RSC conducts, every 4 kHz control sample) must stay below
+    the 2.0 pu IGBT trip; when the crowbar fires it carries the winding current (3.3 pu) and the RSC is
+    blocked. The crowbar resistor must absorb the event within its energy rating, and the winding current
+    cannot exceed what a three-phase terminal short circuit would drive into a shorted rotor:
+    i_r0 + (L_m / L_s) psi_s0 / (L_r - L_m^2 / L_s)."""
+    m, s, _, _ = lvrt_run
+    e, j = m["electrical"], m["lvrt"]
+    assert e["crowbar_firings"] >= 1, "an 80 % dip at rated power needs the crowbar"
+    assert e["i_converter_peak_pu"] < e["converter_trip_current_pu"], \
+        f"RSC current {e['i_converter_peak_pu']:.2f} pu >= trip {e['converter_trip_current_pu']:.2f} pu"
+    assert e["crowbar_energy_j"] <= e["crowbar_energy_rating_j"], \
+        f"crowbar energy {e['crowbar_energy_j'] / 1e3:.0f} kJ > rating {e['crowbar_energy_rating_j'] / 1e3:.0f} kJ"
+    assert e["crowbar_energy_j"] > 0.0
+    assert j["converter_current_within_limit"] and j["crowbar_energy_within_rating"] and j["rotor_current_within_limit"]
+    from flightwind_ros.turbine.grid_interface import GridInterface
+
+    p = GridInterface.from_config(None).p
+    i_r0 = float(s["i_rotor_pu"][0])
+    short_circuit = i_r0 + (p.lm / p.ls) * 1.0 / (p.lr - p.lm ** 2 / p.ls)
+    assert e["i_converter_peak_pu"] < e["i_rotor_winding_peak_pu"] < short_circuit, \
+        (f"winding peak {e['i_rotor_winding_peak_pu']:.2f} pu, converter peak {e['i_converter_peak_pu']:.2f} pu, "
+         f"short-circuit value {short_circuit:.2f} pu")
+    assert e["v_dc_max_v"] < 1500.0, f"DC link {e['v_dc_max_v']:.0f} V"
+
+
+def test_lvrt_full_turbine_rotor_speed_bounded(lvrt_run):
+    """Angular momentum: losing all electrical torque for the dip (+150 ms recovery) with the pre-dip
+    aerodynamic torque gives the upper bound dw = Q0 (T_dip + 0.15 s) / (J_rotor + N^2 J_gen)."""
+    m, s, _, sc = lvrt_run
+    params = load_turbine_params()
+    n = params["drivetrain.gearbox_ratio"]
+    j_tot = params["drivetrain.rotor_inertia_kg_m2"] + n * n * params["drivetrain.generator_inertia_kg_m2"]
+    w = s["rotor_speed_rad_s"]
+    w0, q0 = float(w[0]), float(s["aero_torque_nm"][0])
+    bound = q0 * (sc.grid["dip_duration_s"] + 0.15) / j_tot
+    rise = float(np.max(w)) - w0
+    assert 0.5 * bound < rise < bound, f"speed rise {rise * 30 / math.pi:.3f} rpm, bound {bound * 30 / math.pi:.3f} rpm"
+    assert m["rotor_speed_rpm"]["max"] < 1.1 * 12.1
+    late = s["t_s"] > 5.0
+    assert np.mean(w[late]) * 30 / math.pi == pytest.approx(12.1, rel=0.01), "speed back at rated"
+
+
+def test_averaged_electrical_fast_path_matches_detailed_in_turbulence():
+    """The lifted fast path with speed-interpolated matrices against the sample-by-sample detailed path,
+    closed loop in 20 s of 15 m/s Kaimal turbulence (generator speed varies over ~1000-1300 rpm).
+
+    Tolerances: 0.1 % of rated power, 0.05 % of rated torque, 5 V DC; measured 2.2 kW, 6.6 N m, 2.5 V (the
+    fast path holds the current references over the 10 ms step, the detailed path updates them at 4 kHz)."""
+    from flightwind_ros.turbine import grid_interface as gim
+
+    res = {}
+    for fast in (True, False):
+        sc = load_scenario("config/scenarios/turbine_turbulent.yaml")
+        sc.scenario.update(electrical="averaged", record_every=1)
+        orig = gim.GridInterface.from_config.__func__
+
+        def fc(cls, path=None, overrides=None, fast=fast):
+            return orig(cls, path, dict(overrides or {}, **{"sim.fast_mode": fast}))
+
+        try:
+            gim.GridInterface.from_config = classmethod(fc)
+            res[fast] = run_scenario(sc, duration_s=20.0).pop("_series")
+        finally:
+            gim.GridInterface.from_config = classmethod(orig)
+    a, b = res[True], res[False]
+    span = (a["gen_speed_rad_s"].max() - a["gen_speed_rad_s"].min()) * 30 / math.pi
+    assert span > 100.0, f"the speed must really vary: {span:.0f} rpm"
+    dp = np.max(np.abs(a["power_elec_w"] - b["power_elec_w"]))
+    dt = np.max(np.abs(a["gen_torque_nm"] - b["gen_torque_nm"]))
+    dv = np.max(np.abs(a["v_dc_v"] - b["v_dc_v"]))
+    dw = np.max(np.abs(a["rotor_speed_rad_s"] - b["rotor_speed_rad_s"]))
+    assert dp < 5e3, f"electrical power differs by {dp:.0f} W"
+    assert dt < 0.0005 * 43093.55, f"generator torque differs by {dt:.2f} N m"
+    assert dv < 5.0, f"DC link differs by {dv:.2f} V"
+    assert dw < 1e-4, f"rotor speed differs by {dw:.2e} rad/s"
 
 
 def test_cli_json(tmp_path, capsys):

@@ -94,7 +94,12 @@ class ComplementaryAttitude:
 
     def __init__(self, dt_s: float, tau_s: float = 1.0, heading_tau_s: float = 5.0, gyro_bias_tau_s: float = 20.0,
                  gravity_m_s2: float = 9.80665, accel_gate_m_s2: float = 2.0,
-                 mag_reference_enu=None, centripetal: bool = True):
+                 mag_reference_enu=None, centripetal: bool = True, engine: str | None = None):
+        from flightwind_ros.quad import estimator_kernels as ek
+        from flightwind_ros.quad.jit import check_engine
+
+        self.engine = check_engine(engine)
+        self._kupdate = ek.cf_update
         self.dt_s = dt_s
         self.alpha = tau_s / (tau_s + dt_s)            # the seed's blend factor
         self.k_acc = (1.0 - self.alpha)                # fraction of the tilt error removed per sample
@@ -108,7 +113,46 @@ class ComplementaryAttitude:
             self.mag_heading = math.atan2(my, mx)
         else:
             self.mag_heading = None
+        self.params_array = np.array([dt_s, self.k_acc, self.k_bias, self.g, self.gate, 1.0 if centripetal else 0.0])
+        self.state_array = np.zeros(ek.CA_N)
         self.reset()
+
+    # state views (public names); the array is the state shared with the compiled kernels
+    @property
+    def q(self) -> tuple:
+        """Attitude estimate (wxyz, body -> world)."""
+        return tuple(self.state_array[0:4].tolist())
+
+    @q.setter
+    def q(self, value) -> None:
+        self.state_array[0:4] = value
+
+    @property
+    def bias(self) -> np.ndarray:
+        """Gyro-bias estimate (rad/s, view)."""
+        return self.state_array[4:7]
+
+    @bias.setter
+    def bias(self, value) -> None:
+        self.state_array[4:7] = value
+
+    @property
+    def omega(self) -> tuple:
+        """Bias-corrected body rate of the last sample (rad/s)."""
+        return tuple(self.state_array[7:10].tolist())
+
+    @omega.setter
+    def omega(self, value) -> None:
+        self.state_array[7:10] = value
+
+    @property
+    def accel_used(self) -> bool:
+        """The last sample applied an accelerometer correction."""
+        return bool(self.state_array[10] != 0.0)
+
+    @accel_used.setter
+    def accel_used(self, value) -> None:
+        self.state_array[10] = 1.0 if value else 0.0
 
     def reset(self, q=(1.0, 0.0, 0.0, 0.0), gyro_bias=(0.0, 0.0, 0.0)) -> None:
         """Set the attitude (wxyz) and the gyro-bias estimate."""
@@ -120,6 +164,22 @@ class ComplementaryAttitude:
     def update(self, accel, gyro, v_world=(0.0, 0.0, 0.0), velocity_correction_accel=None) -> tuple:
         """One IMU sample: specific force (m/s², body) and rate (rad/s, body). Returns the attitude (wxyz).
 
+        See :meth:`_update_reference` (the readable algorithm); the numba engine runs
+        :func:`.estimator_kernels.cf_update`, the same arithmetic."""
+        if self.engine == "numba":
+            if velocity_correction_accel is not None:
+                mode, a, b, c = 0, float(velocity_correction_accel[0]), float(velocity_correction_accel[1]), 0.0
+            else:
+                mode = 1 if self.centripetal else 2
+                a, b, c = (float(v) for v in v_world)
+            self._kupdate(float(accel[0]), float(accel[1]), float(accel[2]), float(gyro[0]), float(gyro[1]),
+                          float(gyro[2]), mode, a, b, c, self.params_array, self.state_array)
+            return self.q
+        return self._update_reference(accel, gyro, v_world, velocity_correction_accel)
+
+    def _update_reference(self, accel, gyro, v_world=(0.0, 0.0, 0.0), velocity_correction_accel=None) -> tuple:
+        """One IMU sample: specific force (m/s², body) and rate (rad/s, body). Returns the attitude (wxyz).
+
         The accelerometer is compensated by the kinematic acceleration a: f − Rᵀ a. With
         ``velocity_correction_accel`` c (world x, y; the GPS velocity corrections of the position
         filter spread in time) the kinematic acceleration is the IMU's own world acceleration
@@ -128,7 +188,7 @@ class ComplementaryAttitude:
         (With ``velocity_correction_accel`` the blend compares f with f + Rᵀ c directly, which also
         corrects heading whenever the vehicle accelerates horizontally.)"""
         dt = self.dt_s
-        b = self.bias
+        b = self.bias.tolist()
         wx, wy, wz = gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2]
         self.omega = (wx, wy, wz)
         qw, qx, qy, qz = self.q
@@ -199,6 +259,7 @@ class ComplementaryAttitude:
                     b[0] -= kb * ex
                     b[1] -= kb * ey
                     b[2] -= kb * ez
+                    self.bias = b
                 self.accel_used = True
         n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         self.q = (qw / n, qx / n, qy / n, qz / n)
@@ -229,7 +290,13 @@ class PositionEstimator:
     def __init__(self, imu_dt_s: float, gps_dt_s: float, baro_dt_s: float, gps_sigma_h_m: float,
                  gps_sigma_v_m: float, gps_sigma_vel_m_s: float, baro_sigma_m: float, baro_drift_m_sqrt_s: float,
                  accel_psd: float, gravity_m_s2: float = 9.80665, history_s: float = 1.0,
-                 baro_bias_tau_s: float = 30.0, output_tau_s: float = 0.0):
+                 baro_bias_tau_s: float = 30.0, output_tau_s: float = 0.0, engine: str | None = None):
+        from flightwind_ros.quad import estimator_kernels as ek
+        from flightwind_ros.quad.jit import check_engine
+
+        self.engine = check_engine(engine)
+        self._kpredict, self._kapply, self._kstate_at = ek.pos_predict, ek.pos_apply, ek.pos_state_at
+        self.state_array = np.zeros(ek.PS_N)
         self.dt_s = imu_dt_s
         self._out_decay = math.exp(-imu_dt_s / output_tau_s) if output_tau_s > 0 else 0.0
         self.g = gravity_m_s2
@@ -242,7 +309,70 @@ class PositionEstimator:
         self.k_vb = steady_state_gain(baro_dt_s, q, [max(baro_sigma_m, 1e-3) ** 2], hb)
         self.k_bias = gps_dt_s / (baro_bias_tau_s + gps_dt_s)
         self.n_hist = max(4, int(math.ceil(history_s / imu_dt_s)) + 2)
+        self.params_array = np.array([imu_dt_s, self._out_decay, self.g])
         self.reset()
+
+    # state views (public names) of state_array
+    @property
+    def p(self) -> np.ndarray:
+        """Position estimate (m, world ENU; view)."""
+        return self.state_array[0:3]
+
+    @p.setter
+    def p(self, value) -> None:
+        self.state_array[0:3] = value
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocity estimate (m/s, world ENU; view)."""
+        return self.state_array[3:6]
+
+    @v.setter
+    def v(self, value) -> None:
+        self.state_array[3:6] = value
+
+    @property
+    def _op(self) -> np.ndarray:
+        return self.state_array[6:9]
+
+    @property
+    def _ov(self) -> np.ndarray:
+        return self.state_array[9:12]
+
+    @property
+    def t(self) -> float:
+        """Time of the estimate (s)."""
+        return float(self.state_array[12])
+
+    @t.setter
+    def t(self, value) -> None:
+        self.state_array[12] = value
+
+    @property
+    def baro_bias(self) -> float:
+        """Barometer bias estimate (m)."""
+        return float(self.state_array[13])
+
+    @baro_bias.setter
+    def baro_bias(self, value) -> None:
+        self.state_array[13] = value
+
+    @property
+    def last_dv(self) -> tuple:
+        """Horizontal velocity correction of the last GPS fix (m/s)."""
+        return tuple(self.state_array[14:16].tolist())
+
+    @last_dv.setter
+    def last_dv(self, value) -> None:
+        self.state_array[14:16] = value
+
+    @property
+    def _i(self) -> int:
+        return int(self.state_array[16])
+
+    @_i.setter
+    def _i(self, value) -> None:
+        self.state_array[16] = value
 
     def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), t_s: float = 0.0,
               baro_bias_m: float = 0.0) -> None:
@@ -251,8 +381,7 @@ class PositionEstimator:
         self.v = [float(c) for c in velocity]
         self.baro_bias = baro_bias_m
         self.last_dv = (0.0, 0.0)
-        self._op = [0.0, 0.0, 0.0]
-        self._ov = [0.0, 0.0, 0.0]
+        self.state_array[6:12] = 0.0
         self.t = t_s
         n = self.n_hist
         self._ht = np.full(n, -np.inf)
@@ -268,13 +397,20 @@ class PositionEstimator:
 
     def predict(self, t_s: float, q, accel) -> None:
         """Propagate to ``t_s`` with specific force ``accel`` (body, m/s²) rotated by attitude ``q``."""
+        if self.engine == "numba":
+            self._kpredict(float(t_s), float(q[0]), float(q[1]), float(q[2]), float(q[3]), float(accel[0]),
+                           float(accel[1]), float(accel[2]), self.params_array, self.state_array, self._ht, self._hx)
+            return
+        self._predict_reference(t_s, q, accel)
+
+    def _predict_reference(self, t_s: float, q, accel) -> None:
         dt = self.dt_s
         qw, qx, qy, qz = q
         fx, fy, fz = accel
         ax = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
         ay = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
         az = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz - self.g
-        p, v = self.p, self.v
+        p, v = self.p.tolist(), self.v.tolist()
         hd = 0.5 * dt * dt
         p[0] += v[0] * dt + ax * hd
         p[1] += v[1] * dt + ay * hd
@@ -282,10 +418,13 @@ class PositionEstimator:
         v[0] += ax * dt
         v[1] += ay * dt
         v[2] += az * dt
-        op, ov, k = self._op, self._ov, self._out_decay
+        self.p, self.v = p, v
+        op, ov, k = self._op.tolist(), self._ov.tolist(), self._out_decay
         for i in range(3):
             op[i] *= k
             ov[i] *= k
+        self.state_array[6:9] = op
+        self.state_array[9:12] = ov
         self.t = t_s
         self._push()
 
@@ -293,11 +432,15 @@ class PositionEstimator:
     def output(self) -> tuple:
         """(position, velocity) for the controller: the estimate with its correction jumps smoothed over
         ``output_tau_s`` (PX4 EKF2's output-observer idea); the filter itself uses the raw state."""
-        p, v, op, ov = self.p, self.v, self._op, self._ov
+        st = self.state_array.tolist()
+        p, v, op, ov = st[0:3], st[3:6], st[6:9], st[9:12]
         return ((p[0] - op[0], p[1] - op[1], p[2] - op[2]), (v[0] - ov[0], v[1] - ov[1], v[2] - ov[2]))
 
     def _state_at(self, t_s: float):
         """Index into the history of the last state at or before ``t_s`` (None if too old)."""
+        if self.engine == "numba":
+            i = self._kstate_at(float(t_s), self._ht)
+            return None if i < 0 else int(i)
         ht = self._ht
         mask = ht <= t_s + 1e-9
         if not mask.any():
@@ -307,12 +450,19 @@ class PositionEstimator:
         return i if np.isfinite(cand[i]) else None
 
     def _apply(self, i_hist: int, dp: np.ndarray, dv: np.ndarray) -> None:
+        if self.engine == "numba":
+            self._kapply(int(i_hist), float(dp[0]), float(dp[1]), float(dp[2]), float(dv[0]), float(dv[1]),
+                         float(dv[2]), self.state_array, self._ht, self._hx)
+            return
+        self._apply_reference(i_hist, dp, dv)
+
+    def _apply_reference(self, i_hist: int, dp: np.ndarray, dv: np.ndarray) -> None:
         t0 = self._ht[i_hist]
         later = self._ht >= t0 - 1e-12
         lag = np.where(later, self._ht - t0, 0.0)[:, None]
         self._hx[:, 0:3] += later[:, None] * (dp + dv * lag)
         self._hx[:, 3:6] += later[:, None] * dv
-        d = self.t - t0
+        d = self.t - float(t0)
         for k in range(3):
             cp, cv = float(dp[k] + dv[k] * d), float(dv[k])
             self.p[k] += cp
@@ -348,9 +498,13 @@ class PositionEstimator:
 class StateEstimator:
     """Attitude + position estimate from the sensor suite of a vehicle (the controller's view of the state)."""
 
-    def __init__(self, params: Mapping, vehicle, imu=None):
+    def __init__(self, params: Mapping, vehicle, imu=None, engine: str | None = None):
+        from flightwind_ros.quad import estimator_kernels as ek
+        from flightwind_ros.quad.jit import check_engine
         from flightwind_ros.quad.magnetometer import field_enu_t
 
+        self.engine = engine = check_engine(engine)
+        self._kimu = ek.estimator_update_imu
         P = vehicle.params
         self.p = dict(params)
         imu_dt = 1.0 / P["imu.rate_hz"]
@@ -359,19 +513,23 @@ class StateEstimator:
         g = vehicle.gravity_m_s2
         self.attitude = ComplementaryAttitude(imu_dt, params["attitude_tau_s"], params["heading_tau_s"],
                                               params["gyro_bias_tau_s"], g, params["accel_gate_m_s2"],
-                                              field, True)
+                                              field, True, engine=engine)
         self.velocity_aided = params["tilt_reference"] == "gps_velocity"
         self.g = g
         self._c_decay = math.exp(-imu_dt / params["correction_tau_s"])
         self._c_gain = 1.0 / params["correction_tau_s"]
-        self._c = [0.0, 0.0]
+        #: [velocity_aided, c_decay, has_cal, accel M_inv + b, gyro M_inv + b] for the compiled update
+        self.params_array = np.zeros(ek.EP_N)
+        self.params_array[0:2] = (1.0 if self.velocity_aided else 0.0, self._c_decay)
+        self.state_array = np.zeros(2)     # GPS velocity corrections spread in time (world x, y)
+        self._c = self.state_array
         # barometer: 1 Pa is ~0.083 m at sea level (dp/dh = -rho g)
         pa_per_m = vehicle.air_density_kg_m3 * g
         self.position = PositionEstimator(
             imu_dt, 1.0 / P["gps.rate_hz"], 1.0 / P["baro.rate_hz"], P["gps.horizontal_noise_m"],
             P["gps.vertical_noise_m"], P["gps.velocity_noise_m_s"], P["baro.noise_pa"] / pa_per_m,
             P["baro.drift_pa_per_sqrt_s"] / pa_per_m, params["accel_noise_m_s2_sqrt_hz"], g,
-            max(params["history_s"], P["gps.latency_s"] + 0.2), params["baro_bias_tau_s"], params["output_tau_s"])
+            max(params["history_s"], P["gps.latency_s"] + 0.2), params["baro_bias_tau_s"], params["output_tau_s"], engine=engine)
         self.mag_dt_s = 1.0 / P["mag.rate_hz"]
         self._cal = None
         if imu is not None and params["use_imu_calibration"]:
@@ -384,6 +542,11 @@ class StateEstimator:
             return [[float(x) for x in row] for row in m_inv], [float(b) for b in axes.turn_on]
 
         self._cal = (cal(imu.accel), cal(imu.gyro))
+        ep = self.params_array
+        ep[2] = 1.0
+        for o, (m, b) in ((3, self._cal[0]), (15, self._cal[1])):
+            ep[o:o + 9] = [x for row in m for x in row]
+            ep[o + 9:o + 12] = b
 
     @staticmethod
     def _apply_cal(cal, x):
@@ -397,10 +560,16 @@ class StateEstimator:
         """Align at ``t_s`` with a known state (pre-flight alignment)."""
         self.attitude.reset(q)
         self.position.reset(position, velocity, t_s)
-        self._c = [0.0, 0.0]
+        self._c[:] = 0.0
 
     def update_imu(self, t_s: float, accel, gyro) -> None:
         """Attitude update then position prediction with one IMU sample."""
+        if self.engine == "numba":
+            a, pa = self.attitude, self.position
+            self._kimu(float(t_s), float(accel[0]), float(accel[1]), float(accel[2]), float(gyro[0]),
+                       float(gyro[1]), float(gyro[2]), self.params_array, self.state_array, a.params_array,
+                       a.state_array, pa.params_array, pa.state_array, pa._ht, pa._hx)
+            return
         if self._cal is not None:
             accel = self._apply_cal(self._cal[0], accel)
             gyro = self._apply_cal(self._cal[1], gyro)

@@ -59,7 +59,12 @@ class ImuSample:
 
 
 class _Axes:
-    """Three axes of one instrument with their noise processes (scalar Python for speed)."""
+    """Three axes of one instrument with their noise processes.
+
+    Parameters and state live in the float64 arrays :attr:`params_array` / :attr:`state_array`
+    (layout ``sensor_kernels.AX_*``) shared with the compiled kernel; ``b_rw``, ``b_gm``,
+    ``turn_on`` and ``M`` are views/copies of them.
+    """
 
     def __init__(self, P, prefix, dt, rng, corr_key):
         self.dt = dt
@@ -75,18 +80,33 @@ class _Axes:
         e = rng.normal(0.0, P["imu.misalignment_rad"], (3, 3))
         np.fill_diagonal(e, 0.0)
         self.M = [[float(v) for v in row] for row in (np.eye(3) + e)]
-        self.b_rw = [0.0, 0.0, 0.0]
-        self.b_gm = [float(b) for b in rng.normal(0.0, self.sigma_gm, 3)]  # start stationary
+        self.params_array = np.array([self.white, self.rw, self.phi, self.gm_drive, self.lsb, self.range]
+                                     + [v for row in self.M for v in row] + self.turn_on)
+        self.state_array = np.zeros(6)
+        self.state_array[3:6] = rng.normal(0.0, self.sigma_gm, 3)  # start stationary
+
+    @property
+    def b_rw(self) -> np.ndarray:
+        """Bias random-walk part per axis (view)."""
+        return self.state_array[0:3]
+
+    @property
+    def b_gm(self) -> np.ndarray:
+        """Gauss–Markov bias part per axis (view)."""
+        return self.state_array[3:6]
 
     def measure(self, x, z):
-        """``x`` true 3-vector, ``z`` nine unit normals; returns the measured list."""
+        """``x`` true 3-vector, ``z`` nine unit normals; returns the measured list (readable reference)."""
         out = []
         M = self.M
+        st = self.state_array
+        b_rw = st[0:3].tolist()
+        b_gm = st[3:6].tolist()
         for i in range(3):
-            self.b_rw[i] += self.rw * z[3 * i]
-            self.b_gm[i] = self.phi * self.b_gm[i] + self.gm_drive * z[3 * i + 1]
+            b_rw[i] += self.rw * z[3 * i]
+            b_gm[i] = self.phi * b_gm[i] + self.gm_drive * z[3 * i + 1]
             v = (M[i][0] * x[0] + M[i][1] * x[1] + M[i][2] * x[2] + self.turn_on[i]
-                 + self.b_rw[i] + self.b_gm[i] + self.white * z[3 * i + 2])
+                 + b_rw[i] + b_gm[i] + self.white * z[3 * i + 2])
             if self.lsb > 0:
                 v = round(v / self.lsb) * self.lsb
             if v > self.range:
@@ -94,11 +114,14 @@ class _Axes:
             elif v < -self.range:
                 v = -self.range
             out.append(v)
+        st[0:3] = b_rw
+        st[3:6] = b_gm
         return out
 
     @property
     def bias(self):
-        return [self.turn_on[i] + self.b_rw[i] + self.b_gm[i] for i in range(3)]
+        st = self.state_array.tolist()
+        return [self.turn_on[i] + st[i] + st[3 + i] for i in range(3)]
 
 
 class Imu:
@@ -109,27 +132,57 @@ class Imu:
 
     _BLOCK = 2048
 
-    def __init__(self, params, rng: np.random.Generator | int = 0):
+    def __init__(self, params, rng: np.random.Generator | int = 0, engine: str | None = None):
+        from flightwind_ros.quad import sensor_kernels as sk
+        from flightwind_ros.quad.jit import check_engine
+
         P = getattr(params, "params", params)
         self.params = P
+        self.engine = check_engine(engine)
         self.dt_s = 1.0 / P["imu.rate_hz"]
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self.accel = _Axes(P, "accelerometer", self.dt_s, self.rng, _key(P, "accelerometer"))
         self.gyro = _Axes(P, "gyroscope", self.dt_s, self.rng, _key(P, "gyroscope"))
-        self._z = []
-        self._zi = 0
+        #: unit normals, drawn from :attr:`rng` in blocks of ``_BLOCK`` rows of 18 (one row per sample)
+        self.noise_buffer = np.zeros((0, 18))
+        self.noise_index = 0
+        self._kmeasure = sk.imu_measure
+        self._acc = np.zeros(3)
+        self._gyr = np.zeros(3)
+
+    def reserve(self, n_samples: int) -> None:
+        """Make sure the noise buffer holds at least ``n_samples`` unused rows.
+
+        New rows are drawn in the same ``_BLOCK``-row blocks as sample-by-sample use would draw
+        them, so the noise sequence does not depend on when the buffer is refilled.
+        """
+        left = self.noise_buffer.shape[0] - self.noise_index
+        if left >= n_samples:
+            return
+        blocks = [self.noise_buffer[self.noise_index:]]
+        while left < n_samples:
+            blocks.append(self.rng.standard_normal((self._BLOCK, 18)))
+            left += self._BLOCK
+        self.noise_buffer = np.concatenate(blocks)
+        self.noise_index = 0
 
     def _normals(self):
-        if self._zi >= len(self._z):
-            self._z = self.rng.standard_normal((self._BLOCK, 18)).tolist()
-            self._zi = 0
-        z = self._z[self._zi]
-        self._zi += 1
+        self.reserve(1)
+        z = self.noise_buffer[self.noise_index]
+        self.noise_index += 1
         return z
 
     def measure(self, specific_force_body_m_s2, omega_body_rad_s, t_s: float = 0.0) -> ImuSample:
         """One sample from the true specific force (m/s², FLU) and body rate (rad/s, FLU)."""
-        z = self._normals()
+        if self.engine == "numba":
+            self.reserve(1)
+            f, w = specific_force_body_m_s2, omega_body_rad_s
+            self._kmeasure(float(f[0]), float(f[1]), float(f[2]), float(w[0]), float(w[1]), float(w[2]),
+                           self.noise_buffer, self.noise_index, self.accel.params_array, self.accel.state_array,
+                           self.gyro.params_array, self.gyro.state_array, self._acc, self._gyr)
+            self.noise_index += 1
+            return ImuSample(t_s, self._acc.copy(), self._gyr.copy())
+        z = self._normals().tolist()
         a = self.accel.measure(specific_force_body_m_s2, z[0:9])
         g = self.gyro.measure(omega_body_rad_s, z[9:18])
         return ImuSample(t_s, np.array(a), np.array(g))

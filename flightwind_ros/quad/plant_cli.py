@@ -133,7 +133,7 @@ def _hover_hold(v: Vehicle, z_ref: float, dt_s: float):
             t_hi = v.thrust_from_omega(v.steady_omega(state["ff"] + du, vb))
             state["slope"] = (t_hi - v.thrust_from_omega(v.steady_omega(state["ff"], vb))) / du
         state["k"] += 1
-        s = p._s
+        s = p.state_tuple
         ez = z_ref - s[2]
         state["integ"] += ez * dt_s
         sgn = 1.0 if s[6] >= 0 else -1.0

@@ -34,26 +34,28 @@ class Measurements:
 class SensorSuite:
     """All sensors of ``vehicle``; call :meth:`update` after every plant step."""
 
-    def __init__(self, vehicle: Vehicle, seed: int = 0, plant_dt_s: float | None = None):
+    def __init__(self, vehicle: Vehicle, seed: int = 0, plant_dt_s: float | None = None, engine: str | None = None):
         P = vehicle.params
         dt = vehicle.plant_dt_s if plant_dt_s is None else plant_dt_s
         ss = np.random.SeedSequence(seed).spawn(4)
         rngs = [np.random.default_rng(s) for s in ss]
-        self.imu = Imu(vehicle, rngs[0])
+        self.imu = Imu(vehicle, rngs[0], engine=engine)
         self.gps = Gps(vehicle, rngs[1])
         self.baro = Barometer(vehicle, rngs[2])
         self.mag = Magnetometer(vehicle, rngs[3])
         self.decimation = {k: max(1, int(round(1.0 / (P[f"{k}.rate_hz"] * dt)))) for k in ("imu", "gps", "baro", "mag")}
         self.plant_dt_s = dt
 
-    def update(self, plant) -> Measurements:
-        """Sample every sensor due at the plant's present time (step index = round(t / dt))."""
+    def update(self, plant, include_imu: bool = True) -> Measurements:
+        """Sample every sensor due at the plant's present time (step index = round(t / dt)).
+
+        ``include_imu=False`` skips the IMU (the batch runner's compiled loop samples it)."""
         t = plant.t_s
         k = int(round(t / self.plant_dt_s))
         out = Measurements(t)
         d = self.decimation
-        s = plant._s  # plain floats: avoids building numpy arrays at 1 kHz
-        if k % d["imu"] == 0:
+        s = plant.state_tuple  # plain floats: avoids building numpy arrays at 1 kHz
+        if include_imu and k % d["imu"] == 0:
             out.imu = self.imu.measure(plant._outputs()[2:5], s[10:13], t)
         if k % d["gps"] == 0:
             self.gps.measure(t, s[0:3], s[3:6])

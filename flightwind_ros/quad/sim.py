@@ -8,9 +8,14 @@ log at ``scenario.log_rate_hz``. The controller is discrete with zero-order hold
 the throttles it computes at ``t_k`` are applied over [t_k, t_k + T_att).
 
 Each piece is a plain object stepped by this loop and nothing else (no globals), so
-the ROS nodes wrap the same objects. The hot loop touches the plant's state tuple
-directly (``plant._s``; building numpy arrays through the public properties at 1 kHz
-would cost more than the controller) — read-only.
+the ROS nodes wrap the same objects. The hot loop reads the plant's state through
+``plant.state_tuple`` (building numpy arrays through the public properties at 1 kHz
+would cost more than the controller).
+
+Two engines give the same numbers (``test_quad_kernels``): ``engine="numba"`` (default when
+numba is installed) runs the 1 kHz work between events (position sample, wind, log, GPS/baro/mag)
+in one compiled call, :func:`.fast_loop.closed_loop_chunk`, built from the same kernels the
+objects use; ``engine="python"`` is the readable loop of :meth:`QuadSim._loop_reference`.
 """
 from __future__ import annotations
 
@@ -93,7 +98,10 @@ class QuadSim:
     """Everything a scenario needs, built and cross-checked; :meth:`run` simulates it."""
 
     def __init__(self, scenario: Scenario, controller_overrides: Mapping | None = None,
-                 estimator_enabled: bool | None = None):
+                 estimator_enabled: bool | None = None, engine: str | None = None):
+        from flightwind_ros.quad.jit import check_engine
+
+        self.engine = engine = check_engine(engine)
         self.scenario = sc = scenario
         src = sc.path
         v_over = dict(sc.vehicle_overrides)
@@ -111,16 +119,16 @@ class QuadSim:
             check_multiple("wind.rate_hz", 1.0 / sc.wind["rate_hz"], "plant.dt_s", dt, rtol=1e-6)
         except ConfigError as err:
             raise err.with_source(src or "scenario") from None
-        self.controller = QuadController(self.ctrl_params, veh)
+        self.controller = QuadController(self.ctrl_params, veh, engine=engine)
         seed = sc.scenario["seed"]
         max_thrust = 4 * veh.max_thrust_per_rotor_n(veh.nominal_voltage_v) / veh.total_mass_kg
         limits = limits_from_params(sc.trajectory, max_thrust_accel_m_s2=None)
         self.trajectory, self.time_scale = build_trajectory(sc.trajectory, limits)
         self.wind = make_wind(sc.wind, seed)
         self.estimator_enabled = sc.estimator["enabled"] if estimator_enabled is None else estimator_enabled
-        self.plant = QuadrotorPlant(veh, dt, seed)
-        self.sensors = SensorSuite(veh, seed, dt)
-        self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu)
+        self.plant = QuadrotorPlant(veh, dt, seed, engine=engine)
+        self.sensors = SensorSuite(veh, seed, dt, engine=engine)
+        self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu, engine=engine)
         self.max_thrust_accel_m_s2 = max_thrust
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> SimResult:
@@ -167,9 +175,45 @@ class QuadSim:
         v_batt = plant.battery_voltage_v
         i_batt = plant.battery_current_a
         ref = r0
+        ctx = dict(dur=dur, dt=dt, n_steps=n_steps, n_att=n_att, n_pos=n_pos, n_log=n_log, n_wind=n_wind,
+                   refs=refs, use_est=use_est, stop_reserve=stop_reserve, reserve=reserve, append=append,
+                   thr=thr, v_batt=v_batt, i_batt=i_batt, ref=ref, wind=wind, progress=progress)
+        fast = self.engine == "numba"
+        if fast:
+            from flightwind_ros.quad.fast_loop import warm_up
+
+            warm_up()
+        wall0 = time.perf_counter()
+        k, stopped = (self._loop_fast if fast else self._loop_reference)(ctx)
+        wall = time.perf_counter() - wall0
+        if progress:
+            sys.stderr.write("\n")
+        sim_t = (k + 1) * dt if stopped is None else k * dt
+        data = {c: np.array(col) for c, col in zip(LOG_COLUMNS, zip(*rows))} if rows else \
+            {c: np.zeros(0) for c in LOG_COLUMNS}
+        info = {"wall_time_s": wall, "sim_duration_s": sim_t, "stopped": stopped,
+                "time_scale": self.time_scale, "estimator_in_loop": use_est}
+        metrics = compute_metrics(data, scenario=sc.scenario, trajectory=self.trajectory,
+                                  gravity_m_s2=veh.gravity_m_s2)
+        metrics.update({"real_time_factor": sim_t / wall if wall > 0 else None, "sim_duration_s": sim_t,
+                        "wall_time_s": wall, "scenario": sc.name, "estimator_in_loop": use_est,
+                        "controller": f"{ctrl.type}/{self.ctrl_params['attitude.law']}",
+                        "plant_dt_s": dt, "attitude_rate_hz": 1.0 / ctrl.dt_s,
+                        "position_rate_hz": self.ctrl_params["position.rate_hz"],
+                        "trajectory_time_scale": self.time_scale, "stopped": stopped, "engine": self.engine})
+        return SimResult(data, metrics, sc, info)
+
+    def _loop_reference(self, c: dict):
+        """The readable runner loop: every object stepped by its own method, one plant step at a time."""
+        dur, dt, n_steps, n_att, n_pos, n_log, n_wind = (c[k] for k in ("dur", "dt", "n_steps", "n_att", "n_pos",
+                                                                         "n_log", "n_wind"))
+        refs, use_est, stop_reserve, reserve, append = (c[k] for k in ("refs", "use_est", "stop_reserve", "reserve",
+                                                                      "append"))
+        thr, v_batt, i_batt, ref, wind, progress = (c[k] for k in ("thr", "v_batt", "i_batt", "ref", "wind",
+                                                                   "progress"))
+        plant, ctrl, est, sensors, wind_model = self.plant, self.controller, self.estimator, self.sensors, self.wind
         next_progress = time.perf_counter() + 2.0
         stopped = None
-        wall0 = time.perf_counter()
         k = 0
         for k in range(n_steps):
             t = k * dt
@@ -209,31 +253,141 @@ class QuadSim:
                 next_progress = time.perf_counter() + 2.0
                 sys.stderr.write(f"\r[flightwind.sim.quad] t = {t:7.1f} / {dur:.1f} s")
                 sys.stderr.flush()
-        wall = time.perf_counter() - wall0
-        if progress:
-            sys.stderr.write("\n")
-        sim_t = (k + 1) * dt if stopped is None else k * dt
-        data = {c: np.array(col) for c, col in zip(LOG_COLUMNS, zip(*rows))} if rows else \
-            {c: np.zeros(0) for c in LOG_COLUMNS}
-        info = {"wall_time_s": wall, "sim_duration_s": sim_t, "stopped": stopped,
-                "time_scale": self.time_scale, "estimator_in_loop": use_est}
-        metrics = compute_metrics(data, scenario=sc.scenario, trajectory=self.trajectory,
-                                  gravity_m_s2=veh.gravity_m_s2)
-        metrics.update({"real_time_factor": sim_t / wall if wall > 0 else None, "sim_duration_s": sim_t,
-                        "wall_time_s": wall, "scenario": sc.name, "estimator_in_loop": use_est,
-                        "controller": f"{ctrl.type}/{self.ctrl_params['attitude.law']}",
-                        "plant_dt_s": dt, "attitude_rate_hz": 1.0 / ctrl.dt_s,
-                        "position_rate_hz": self.ctrl_params["position.rate_hz"],
-                        "trajectory_time_scale": self.time_scale, "stopped": stopped})
-        return SimResult(data, metrics, sc, info)
+        return k, stopped
+
+    def _loop_fast(self, c: dict):
+        """The same loop with the 1 kHz work between events in :func:`.fast_loop.closed_loop_chunk`.
+
+        At every *event* step (position sample, wind sample, log row, GPS/baro/mag sample, GPS delivery)
+        this runs exactly the body of :meth:`_loop_reference` except the plant step and the IMU; the
+        compiled chunk then does the plant step of that event step (without repeating its controller
+        sample) and every step up to the next event.
+        """
+        from flightwind_ros.quad.fast_loop import IO_STATUS, IO_STEP, IO_ZI, closed_loop_chunk
+
+        dur, dt, n_steps, n_att, n_pos, n_log, n_wind = (c[k] for k in ("dur", "dt", "n_steps", "n_att", "n_pos",
+                                                                         "n_log", "n_wind"))
+        refs, use_est, stop_reserve, reserve, append = (c[k] for k in ("refs", "use_est", "stop_reserve", "reserve",
+                                                                      "append"))
+        thr, v_batt, i_batt, ref, wind, progress = (c[k] for k in ("thr", "v_batt", "i_batt", "ref", "wind",
+                                                                   "progress"))
+        plant, ctrl, est, sensors, wind_model = self.plant, self.controller, self.estimator, self.sensors, self.wind
+        imu = sensors.imu
+        d = sensors.decimation
+        d_imu, d_gps, d_baro, d_mag = d["imu"], d["gps"], d["baro"], d["mag"]
+        periods = [n_pos, n_log, d_gps, d_baro, d_mag]
+        if wind_model is not None:
+            periods.append(n_wind)
+        if not ctrl.compiled_inner:
+            periods.append(n_att)     # attitude law without a kernel: every sample in Python
+        periods = sorted(set(periods))
+        att, pe = ctrl.attitude, est.position
+        pa, cs = plant.params_array, ctrl.state_array
+        ap, as_ = (att.params_array, att.state_array) if ctrl.compiled_inner else (np.zeros(1), np.zeros(1))
+        ms, mp = ctrl.mixer.state_array, ctrl.mixer.params_array
+        ca, cp = est.attitude.state_array, est.attitude.params_array
+        io = np.zeros(3)
+        x = plant.x
+        xn, work = plant._xn, plant._work
+        gq = sensors.gps._queue
+        next_progress = time.perf_counter() + 2.0
+        stopped = None
+        j = 0
+        while j < n_steps:
+            # ---- post-step sensors of step j-1 (GPS, baro, mag at time j dt; the IMU ran in the chunk)
+            if j > 0:
+                self._sensors_slow(j)
+            t = j * dt
+            s = plant.state_tuple
+            # ---- pre-step events of step j (same as the reference loop)
+            ctrl_here = j % n_att == 0
+            if ctrl_here:
+                if j % n_pos == 0:
+                    ref = refs[j // n_pos]
+                    aux = plant._outputs()
+                    v_batt, i_batt = aux[0], aux[1]
+                    if stop_reserve and s[17] <= reserve:
+                        stopped = f"battery reached the reserve state of charge {reserve:.2f} at t = {t:.1f} s"
+                        break
+                if use_est:
+                    ep, ev, eq, ew = est.state
+                    thr = ctrl.step(t, ep, ev, eq, ew, ref, v_batt)
+                else:
+                    thr = ctrl.step(t, s[0:3], s[3:6], s[6:10], s[10:13], ref, v_batt)
+            if wind_model is not None and j % n_wind == 0:
+                w = wind_model.velocity(t, s[0:3])
+                wind = (float(w[0]), float(w[1]), float(w[2]))
+            if j % n_log == 0:
+                ep, ev, eq, _ = est.state
+                append((t,) + tuple(s[0:13]) + tuple(ref.position_m) + tuple(ref.velocity_m_s) + (ref.yaw_rad,)
+                       + ep + ev + eq + tuple(thr) + tuple(s[13:17]) + (ctrl.thrust_n, v_batt, i_batt, s[17])
+                       + wind)
+            # ---- next event
+            j1 = n_steps
+            for n in periods:
+                e = (j // n + 1) * n
+                if e < j1:
+                    j1 = e
+            if gq:
+                jd = int(round(gq[0].t_delivered_s / dt))
+                while jd * dt + 1e-9 < gq[0].t_delivered_s:
+                    jd += 1
+                while (jd - 1) * dt + 1e-9 >= gq[0].t_delivered_s:
+                    jd -= 1
+                if j < jd < j1:
+                    j1 = jd
+            imu.reserve((j1 - j) // d_imu + 1)
+            io[IO_ZI] = imu.noise_index
+            zb = imu.noise_buffer
+            closed_loop_chunk(j, j1, ctrl_here, n_att, d_imu, use_est, dt, wind[0], wind[1], wind[2],
+                              float(v_batt), x, xn, pa, work, cs, ctrl._v_alpha, ap, as_, mp, ms,
+                              zb, imu.accel.params_array, imu.accel.state_array, imu.gyro.params_array,
+                              imu.gyro.state_array, est.params_array, est.state_array, cp, ca, pe.params_array,
+                              pe.state_array, pe._ht, pe._hx, io)
+            imu.noise_index = int(io[IO_ZI])
+            u = tuple(cs[9:13].tolist())
+            plant._u = tuple(min(max(v, 0.0), 1.0) for v in u)
+            plant._wind = wind
+            plant._clipped = (False,) * 4
+            status = int(io[IO_STATUS])
+            if status:
+                kf = int(io[IO_STEP])
+                plant.set_time(kf * dt, kf)
+                if status == 3:
+                    raise SimulationError(f"throttle {list(u)} is not finite at t = {plant.t_s:.6f} s")
+                n = xn.tolist()
+                plant._fail(n, math.sqrt(sum(v * v for v in n[6:10])))
+            plant.set_time(j1 * dt, j1)
+            thr = ctrl.throttle
+            j = j1
+            if progress and time.perf_counter() > next_progress:
+                next_progress = time.perf_counter() + 2.0
+                sys.stderr.write(f"\r[flightwind.sim.quad] t = {j * dt:7.1f} / {dur:.1f} s")
+                sys.stderr.flush()
+        if stopped is None and n_steps > 0:
+            self._sensors_slow(n_steps)
+            return n_steps - 1, None
+        return j, stopped
+
+    def _sensors_slow(self, j: int) -> None:
+        """GPS / barometer / magnetometer samples due at step ``j`` fed to the estimator (IMU excluded)."""
+        est = self.estimator
+        m = self.sensors.update(self.plant, include_imu=False)
+        for fix in m.gps:
+            est.update_gps(fix)
+        if m.baro_altitude_m is not None:
+            est.update_baro(m.baro_altitude_m)
+        if m.mag_t is not None:
+            est.update_mag(m.mag_t.tolist())
 
 
 def run_scenario(path, duration_s: float | None = None, out_dir: str | None = None,
                  overrides: Mapping | None = None, controller_overrides: Mapping | None = None,
-                 estimator_enabled: bool | None = None, progress: bool = False) -> SimResult:
-    """Load, run and (optionally) save a scenario."""
+                 estimator_enabled: bool | None = None, progress: bool = False,
+                 engine: str | None = None) -> SimResult:
+    """Load, run and (optionally) save a scenario (``engine``: see :class:`QuadSim`)."""
     sc = load_scenario(path, overrides)
-    res = QuadSim(sc, controller_overrides, estimator_enabled).run(duration_s, progress)
+    res = QuadSim(sc, controller_overrides, estimator_enabled, engine).run(duration_s, progress)
     if out_dir:
         res.info["paths"] = res.save(out_dir)
     return res

@@ -56,7 +56,7 @@ def _sim(args: argparse.Namespace) -> int:
     path = _scenario_path(args.scenario)
     est = None if args.estimator is None else args.estimator == "on"
     res = run_scenario(path, duration_s=args.duration, out_dir=args.out, estimator_enabled=est,
-                       progress=not args.json)
+                       progress=not args.json, engine=getattr(args, "engine", None))
     m = dict(res.metrics)
     if args.out:
         m["output"] = res.info.get("paths")
@@ -138,6 +138,9 @@ def register(sub, groups) -> None:
     p.add_argument("--out", default=None, help="output folder for timeseries.npz/.csv and metrics.json")
     p.add_argument("--estimator", choices=("on", "off"), default=None,
                    help="controller on the estimate (on) or on the true state (off); default: the scenario's")
+    p.add_argument("--engine", choices=("numba", "python"), default=None,
+                   help="compiled kernels (numba, default when installed) or the readable reference objects "
+                        "(python); both give the same numbers")
     add_json_flag(p)
     p.set_defaults(func=_sim)
     t = groups["tune"].add_parser("quad", help="loop bandwidths, margins and closed-loop poles of the controller",

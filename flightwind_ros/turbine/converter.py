@@ -49,6 +49,9 @@ CONVERTER_PARAMS = [
           min_exclusive=True),
     Param("gsc.ac_voltage_v", 690.0, "GSC AC line-line voltage (through its step-down winding)", "V",
           min=100.0, max=5000.0),
+    Param("gsc.vt_filter_hz", 50.0, "first-order low-pass on the GSC terminal-voltage feed-forward, small-signal "
+          "only (bypassed in LVRT and on steps > 0.05 pu); 0 = unfiltered",
+          "Hz", min=0.0, max=2000.0),
     Param("gsc.current_limit_pu", 0.45, "GSC current limit on the machine base", "pu", min=0.05, max=2.0),
     Param("dc_link.voltage_ref_v", 1150.0, "DC-link voltage reference", "V", min=100.0, max=10000.0),
     Param("dc_link.capacitance_f", 0.033, "DC-link capacitance (MathWorks 10 mF for 1.5 MW, scaled x 10/3)", "F",
@@ -68,6 +71,9 @@ CONVERTER_PARAMS = [
     Param("crowbar.min_on_s", 0.02, "minimum crowbar on-time", "s", min=0.0, max=2.0),
     Param("crowbar.max_on_s", 0.1, "crowbar released after this time whatever the current (re-fires if needed)",
           "s", min=0.0, max=10.0),
+    Param("crowbar.energy_rating_j", 1.6e6, "crowbar resistor energy per fault (design rule: 2 firings, dip and "
+          "recovery, each max_on_s at 4 pu winding current, the sudden-short-circuit value: 2 x 0.1 s x 0.1 pu x 4^2 "
+          "x 5 MVA)", "J", min=0.0, min_exclusive=True),
 ]
 
 

@@ -30,7 +30,10 @@ it is linear at a given rotor speed. Both converters are digital (``rsc.sample_r
 one-sample delay, zero-order hold). The plant is discretised exactly over one sample
 (``scipy.linalg.expm``); with the linear controllers it forms a linear sampled system that
 is lifted exactly over a whole mechanical step when nothing nonlinear happens
-("fast" mode: one 14x14 mat-vec per step, cached per rotor-speed bin). During dips,
+("fast" mode: one 16x22 mat-vec per step). The discrete matrices depend smoothly on the rotor
+speed; they are computed exactly on a coarse speed grid (``sim.speed_bin_pu`` = 0.02 pu) and
+interpolated by cubics between the nodes (:class:`SpeedTable`, error ~1e-11, checked at every
+interval midpoint), so a speed that varies in turbulence costs no new ``expm``. During dips,
 crowbar/chopper action, voltage saturation or after events, the same sampled model runs
 sample by sample with saturation, anti-windup, protection and LVRT logic ("detailed"
 mode). Both modes give the same numbers in the linear regime (``test_fast_equals_detailed``).
@@ -111,11 +114,14 @@ class _Sampled:
 # parameters that do not enter the discrete network/controller matrices (dips, LVRT logic, protection
 # thresholds, DC-link loop, stepping options): instances differing only in these share speed tables
 _NON_MATRIX_PREFIXES = ("grid.dip.", "grid.freq.", "grid.voltage_pu", "lvrt.", "chopper.", "dc_link.", "control.",
-                        "crowbar.on_", "crowbar.off_", "crowbar.min_on_s", "crowbar.max_on_s", "sim.fast_mode",
-                        "sim.settle_s", "rsc.current_", "rsc.modulation_max", "gsc.current_limit_pu", "gsc.ac_voltage_v",
+                        "crowbar.on_", "crowbar.off_", "crowbar.min_on_s", "crowbar.max_on_s",
+                        "crowbar.energy_rating_j", "sim.fast_mode", "sim.settle_s", "sim.log_events",
+                        "rsc.current_", "rsc.modulation_max", "gsc.current_limit_pu", "gsc.ac_voltage_v",
                         "dfig.rated_efficiency")
 _TABLES: dict = {}
-_EVENT_LOG_MAX = 400_000          # ~100 s of detailed-mode samples at 4 kHz
+_FF_BYPASS_PU = 0.05              # |v_t - v_ff| above which the GSC feed-forward filter is bypassed
+NXI = 16                          # sampled closed-loop state: x(6), z_r, z_f, v_r, v_c, v_ff (2 each)
+_EVENT_LOG_MAX = 100_000          # ~25 s of detailed-mode samples at 4 kHz (~12 MB); later samples are not logged
 
 
 def _lagrange4(u: float):
@@ -202,6 +208,8 @@ class GridInterface:
         self.lr_transient = p.lr - p.lm ** 2 / (p.ls + self.ll)
         self.rsc_gains = conv.imc_current_pi(v["rsc.bandwidth_hz"], self.lr_transient, p.rr, p.omega_b)
         self.gsc_gains = conv.imc_current_pi(v["gsc.bandwidth_hz"], self.lf, self.rf, p.omega_b)
+        f_ff = v["gsc.vt_filter_hz"]
+        self.ff_alpha = 1.0 - math.exp(-2.0 * math.pi * f_ff * self.ts) if f_ff > 0 else 1.0
         self.vdc_ref = v["dc_link.voltage_ref_v"]
         self.cdc = v["dc_link.capacitance_f"]
         self.dc_gains = conv.dc_link_pi(v["dc_link.bandwidth_hz"], self.cdc, self.vdc_ref)
@@ -306,15 +314,15 @@ class GridInterface:
     def closed_loop_matrices(self, key: int):
         """One-sample closed-loop map xi+ = F xi + G e (normal operation, no saturation).
 
-        xi = [x(6), z_r(2), z_f(2), v_r applied(2), v_c applied(2)], e = [v_th, i_r_ref, i_f_ref].
+        xi = [x(6), z_r(2), z_f(2), v_r applied(2), v_c applied(2), v_ff(2)], e = [v_th, i_r_ref, i_f_ref].
         """
         return self._closed_loop_from(self._sampled(key, False), key * self.bin)
 
     def _closed_loop_from(self, s: _Sampled, wr: float):
         p, ts = self.p, self.ts
         kr, kf = self.rsc_gains, self.gsc_gains
-        f = np.zeros((14, 14))
-        g = np.zeros((14, 6))
+        f = np.zeros((NXI, NXI))
+        g = np.zeros((NXI, 6))
         f[0:6, 0:6] = s.phi
         f[0:6, 10:14] = s.gam[:, 2:6]
         g[0:6, 0:2] = s.gam[:, 0:2]
@@ -329,12 +337,17 @@ class GridInterface:
         f[10:12, 0:2] = (1 - wr) * p.lm * J2
         f[10:12, 6:8] = kr.ki * I2
         g[10:12, 2:4] = kr.kp * I2
-        # GSC: v_c = v_t - Lf J i_f - Kp (if* - if) - Ki z_f, v_t = Ct x + Dt [v_th, v_r, v_c]
-        f[12:14, 0:6] = s.ct
+        # terminal-voltage feed-forward filter: v_ff+ = (1 - a) v_ff + a v_t, v_t = Ct x + Dt [v_th, v_r, v_c]
+        a = self.ff_alpha
+        f[14:16, 14:16] = (1.0 - a) * I2
+        f[14:16, 0:6] = a * s.ct
+        f[14:16, 10:14] = a * s.dt[:, 2:6]
+        g[14:16, 0:2] = a * s.dt[:, 0:2]
+        # GSC: v_c = v_ff+ - Lf J i_f - Kp (if* - if) - Ki z_f  (a = 1: v_ff+ = v_t, no filter)
+        f[12:14, :] = f[14:16, :]
+        g[12:14, :] = g[14:16, :]
         f[12:14, 4:6] += -self.lf * J2 + kf.kp * I2
         f[12:14, 8:10] = -kf.ki * I2
-        f[12:14, 10:14] = s.dt[:, 2:6]
-        g[12:14, 0:2] = s.dt[:, 0:2]
         g[12:14, 4:6] = -kf.kp * I2
         return f, g
 
@@ -356,10 +369,10 @@ class GridInterface:
         col = 2 if loop == "rsc" else 4
         fo = f.copy()
         fo[row:row + 2, :] = 0.0
-        b = np.zeros((14, 2))
+        b = np.zeros((NXI, 2))
         b[row, 0] = b[row + 1, 1] = 1.0
         lgain = control.ss(fo, b, -f[row:row + 2, :], np.zeros((2, 2)), self.ts)
-        closed = control.ss(f, g[:, col:col + 2], np.eye(14)[col:col + 2, :], np.zeros((2, 2)), self.ts)
+        closed = control.ss(f, g[:, col:col + 2], np.eye(NXI)[col:col + 2, :], np.zeros((2, 2)), self.ts)
         w = np.linspace(0.5, math.pi / self.ts * 0.999, n_freq)
         lr = lgain.frequency_response(w)
         tr = closed.frequency_response(w)
@@ -381,20 +394,21 @@ class GridInterface:
 
     def _lifted_block(self, omega_r_pu: float, n: int) -> np.ndarray:
         """Closed loop lifted over ``n`` samples at this speed, one (16, 20) block: rows 0-13
-        ``[F^n, G_n]`` (xi_n = F^n xi_0 + G_n e with e held), rows 14-15 the terminal voltage
+        ``[F^n, G_n]`` (xi_n = F^n xi_0 + G_n e with e held), last 2 rows the terminal voltage
         ``v_t = H xi + D v_th`` stored as ``[H, D, 0]``, so one interpolation serves a fast step."""
         s = self._split(self._sampled_block(omega_r_pu, False))
         f, g = self._closed_loop_from(s, omega_r_pu)
-        big = np.zeros((20, 20))
-        big[:14, :14] = f
-        big[:14, 14:] = g
-        big[14:, 14:] = np.eye(6)
+        nz = NXI + 6
+        big = np.zeros((nz, nz))
+        big[:NXI, :NXI] = f
+        big[:NXI, NXI:] = g
+        big[NXI:, NXI:] = np.eye(6)
         pw = np.linalg.matrix_power(big, n)
-        out = np.zeros((16, 20))
-        out[:14] = pw[:14]
-        out[14:, 0:6] = s.ct
-        out[14:, 10:14] = s.dt[:, 2:6]
-        out[14:, 14:16] = s.dt[:, 0:2]
+        out = np.zeros((NXI + 2, nz))
+        out[:NXI] = pw[:NXI]
+        out[NXI:, 0:6] = s.ct
+        out[NXI:, 10:14] = s.dt[:, 2:6]
+        out[NXI:, NXI:NXI + 2] = s.dt[:, 0:2]
         return out
 
     def _lifted_table(self, n: int) -> SpeedTable:
@@ -415,6 +429,7 @@ class GridInterface:
         self.zf = np.zeros(2)
         self.wr = np.zeros(2)
         self.wc = np.zeros(2)
+        self.vff = np.zeros(2)
         self.vdc = self.vdc_ref
         self.dc_int_w = 0.0
         self.tripped = False
@@ -443,7 +458,7 @@ class GridInterface:
     def _lifted_at(self, omega_gen_rad_s: float, n: int):
         """(F^n, G_n) at this generator speed (cubic between the cached speed nodes)."""
         m = self._lifted_table(n)(self.p.omega_r_pu(omega_gen_rad_s))
-        return m[:14, :14], m[:14, 14:]
+        return m[:NXI, :NXI], m[:NXI, NXI:]
 
     def _vr_max(self) -> float:
         return conv.converter_voltage_limit_pu(self.vdc, self.p.turns_ratio * self.p.v_ll_v, self.m_max)
@@ -496,14 +511,14 @@ class GridInterface:
         f, g = self._closed_loop_from(self._sampled_at(omega_gen_rad_s, False), wr)
         te = torque_ref_nm / self.p.t_base_nm
         vth = self.grid.source_dq(t_s)
-        xi = np.zeros(14)
+        xi = np.zeros(NXI)
         op = operating_point(self.p, 1.0 - wr, -te, -self.q_ref, complex(*vth))
         xi[0:2] = op["i_s"].real, op["i_s"].imag
         xi[2:4] = op["i_r"].real, op["i_r"].imag
         xi[10:12] = op["v_r"].real, op["v_r"].imag
         self.lvrt.reset(1.0)
         p_pi = 0.0
-        inv = np.linalg.inv(np.eye(14) - f)
+        inv = np.linalg.inv(np.eye(NXI) - f)
         for _ in range(60):
             x = xi[0:6]
             vt = self._vt(key, xi)
@@ -525,7 +540,7 @@ class GridInterface:
         return self._outputs(omega_gen_rad_s, key)
 
     def _xi(self):
-        return np.concatenate([self.x, self.zr, self.zf, self.wr, self.wc])
+        return np.concatenate([self.x, self.zr, self.zf, self.wr, self.wc, self.vff])
 
     def _set_xi(self, xi):
         self.x = xi[0:6].copy()
@@ -533,6 +548,7 @@ class GridInterface:
         self.zf = xi[8:10].copy()
         self.wr = xi[10:12].copy()
         self.wc = xi[12:14].copy()
+        self.vff = xi[14:16].copy()
 
     def _vt(self, omega_gen_rad_s: float, xi=None, vth=None, crowbar: bool = False) -> complex:
         s = self._sampled_at(omega_gen_rad_s, crowbar)
@@ -576,16 +592,16 @@ class GridInterface:
         m = self._lifted_table(n)(self.p.omega_r_pu(key))     # [[F^n, G_n], [H, D, 0]]
         xi0 = self._xi()
         vth = self.grid.source_dq(self.t)
-        z = np.empty(20)
-        z[:14] = xi0
-        z[14], z[15] = vth
-        hv = m[14:16, :16]
-        v0 = hv @ z[:16]
+        z = np.empty(NXI + 6)
+        z[:NXI] = xi0
+        z[NXI], z[NXI + 1] = vth
+        hv = m[NXI:, :NXI + 2]
+        v0 = hv @ z[:NXI + 2]
         vt0 = complex(v0[0], v0[1])
         p_pi = self._dc_pi(0.0, integrate=False)
         ir_ref, if_ref = self._refs(self.x, vt0, te, False, p_pi)
-        z[16], z[17], z[18], z[19] = ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag
-        xi1 = m[:14] @ z
+        z[NXI + 2], z[NXI + 3], z[NXI + 4], z[NXI + 5] = ir_ref.real, ir_ref.imag, if_ref.real, if_ref.imag
+        xi1 = m[:NXI] @ z
         vr_max, vc_max = 0.98 * self._vr_max(), 0.98 * self._vc_max()
         if (math.hypot(xi1[10], xi1[11]) > vr_max or math.hypot(xi1[12], xi1[13]) > vc_max
                 or math.hypot(xi1[2], xi1[3]) > self.ir_lim * 1.05):
@@ -600,8 +616,8 @@ class GridInterface:
         self.vdc = math.sqrt(max(2 * energy / self.cdc, 0.0))
         self._dc_pi(dt, integrate=True)
         self._set_xi(xi1)
-        z[:14] = xi1
-        v1 = hv @ z[:16]
+        z[:NXI] = xi1
+        v1 = hv @ z[:NXI + 2]
         self._vt_end = complex(v1[0], v1[1])
         self.lvrt.measure(self.t + dt, abs(self._vt_end), dt)
         ir = math.hypot(xi1[2], xi1[3])
@@ -634,6 +650,8 @@ class GridInterface:
         wc = complex(self.wc[0], self.wc[1])
         zr = complex(self.zr[0], self.zr[1])
         zf = complex(self.zf[0], self.zf[1])
+        vff = complex(self.vff[0], self.vff[1])
+        a_ff = self.ff_alpha
         t = self.t
         lv = self.lvrt
         log_rows = self.event_log if self.log_events else None
@@ -700,7 +718,13 @@ class GridInterface:
                 wr_new = v_cmd
             # GSC
             e_f = if_ref - i_f
-            v_cmd = vt - 1j * lf * i_f - kf.kp * e_f - kf.ki * zf
+            # small-signal filter only: a large voltage step (dip, recovery) or LVRT mode bypasses it, else
+            # the lagging feed-forward drives the filter current and the DC link up at the voltage recovery
+            if active or abs(vt - vff) > _FF_BYPASS_PU:
+                vff = vt
+            else:
+                vff += a_ff * (vt - vff)
+            v_cmd = vff - 1j * lf * i_f - kf.kp * e_f - kf.ki * zf
             vmax = self._vc_max()
             if abs(v_cmd) > vmax:
                 v_cmd *= vmax / abs(v_cmd)
@@ -738,6 +762,7 @@ class GridInterface:
         self.wc[:] = (wc.real, wc.imag)
         self.zr[:] = (zr.real, zr.imag)
         self.zf[:] = (zf.real, zf.imag)
+        self.vff[:] = (vff.real, vff.imag)
 
     # ------------------------------------------------------------------ outputs
     def _outputs(self, omega_gen_rad_s: float, key: float) -> dict:

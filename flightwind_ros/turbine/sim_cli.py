@@ -67,8 +67,16 @@ def _sim_text(m: dict) -> str:
                   f"{m['tower_base_moment_max_nm'] / 1e6:.2f} MN·m"]
         if m.get("lvrt"):
             v = m["lvrt"]
+            e = m.get("electrical", {})
             lines.append(f"LVRT: ride-through {v['ride_through']}, curve compliant {v['curve_compliant']}, "
-                         f"reactive response {v['response_time_s']:.3f} s (ok {v['response_ok']})")
+                         f"reactive current at the law after {v['response_time_s'] * 1e3:.0f} ms "
+                         f"(90 % after {v.get('rise_time_s', float('nan')) * 1e3:.0f} ms; required "
+                         f"{v.get('required_response_time_s', float('nan')) * 1e3:.0f} ms, ok {v['response_ok']})")
+            if "i_converter_peak_pu" in e:
+                lines.append(f"      RSC current peak {e['i_converter_peak_pu']:.2f} pu (trip "
+                             f"{e['converter_trip_current_pu']:.2f}), winding peak {e['i_rotor_winding_peak_pu']:.2f} pu, "
+                             f"crowbar {e['crowbar_firings']}x, {e['crowbar_energy_j'] / 1e3:.0f} kJ "
+                             f"(rating {e['crowbar_energy_rating_j'] / 1e3:.0f} kJ), DC max {e['v_dc_max_v']:.0f} V")
     lines.append(f"real-time factor {m['real_time_factor']:.1f}x")
     return "\n".join(lines)
 

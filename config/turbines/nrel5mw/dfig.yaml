@@ -32,6 +32,7 @@
       filter_l_pu: 0.15  # grid filter (choke + GSC transformer) inductance on the machine base [pu]
       filter_r_pu: 0.003  # grid filter resistance on the machine base [pu]
       ac_voltage_v: 690.0  # GSC AC line-line voltage (through its step-down winding) [V]
+      vt_filter_hz: 50.0  # first-order low-pass on the GSC terminal-voltage feed-forward, small-signal only (bypassed in LVRT and on steps > 0.05 pu); 0 = unfiltered [Hz]
       current_limit_pu: 0.45  # GSC current limit on the machine base [pu]
     dc_link:
       voltage_ref_v: 1150.0  # DC-link voltage reference [V]
@@ -49,6 +50,7 @@
       off_current_pu: 1.4  # rotor current below which the crowbar may release [pu]
       min_on_s: 0.02  # minimum crowbar on-time [s]
       max_on_s: 0.1  # crowbar released after this time whatever the current (re-fires if needed) [s]
+      energy_rating_j: 1600000.0  # crowbar resistor energy per fault (design rule: 2 firings, dip and recovery, each max_on_s at 4 pu winding current, the sudden-short-circuit value: 2 x 0.1 s x 0.1 pu x 4^2 x 5 MVA) [J]
     grid:
       voltage_pu: 1.0  # pre-fault source voltage magnitude [pu]
       x_pu: 0.1  # transformer + line reactance between source and turbine terminals [pu]
