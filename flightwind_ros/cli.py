@@ -29,6 +29,7 @@ COMMAND_MODULES = [
     "flightwind_ros.quad.sim_cli",          # flightwind sim quad, tune quad
     "flightwind_ros.turbine.bem_cli",       # flightwind bem point|surface
     "flightwind_ros.turbine.electrical_cli",  # flightwind tune grid
+    "flightwind_ros.turbine.harmonics_cli",   # flightwind harmonics (switched-PWM study)
     "flightwind_ros.turbine.sim_cli",       # flightwind sim turbine, tune turbine
     "flightwind_ros.graph.cli",             # flightwind run
     "flightwind_ros.analysis.cli",          # flightwind analyze|replay|compare|export

@@ -47,3 +47,28 @@ def test_tilt_limit_and_thrust_saturation():
     assert c.saturated
     thrust, qd = c.step((0, 0, -20.0), (0, 0, 0), (1, 0, 0, 0), (0, 0, 1.5), (0, 0, 0), (0, 0, 0), 0.0)
     assert thrust == pytest.approx(p["position.thrust_margin"] * 30.0)
+
+
+def test_braking_curve_limits_closing_speed_and_keeps_lqr_law_for_small_errors():
+    """Kinematics: from v = sqrt(2 a d) a constant deceleration a stops in exactly d. At that speed toward a far
+    reference the proportional and derivative terms cancel (no further acceleration); small errors keep K."""
+    p = load_controller_params()
+    m, g = 1.2, 9.80665
+    c = L.LQRPositionController(p, m, g, max_total_thrust_n=34.0)
+    ki, kp, kd = c.gains[2]
+    f = p["position.braking_fraction"]
+    a_brake = f * (g - c.f_min / m)                   # climbing: braked by cutting thrust to f_min
+    v = np.sqrt(2 * a_brake * 10.0)
+    c.step((0, 0, 1.5), (0, 0, v), (1, 0, 0, 0), (0, 0, 11.5), (0, 0, 0), (0, 0, 0), 0.0)
+    assert c.a_cmd[2] == pytest.approx(0.0, abs=1e-9)
+    assert c.integral[2] == 0.0                        # frozen on the curve (clamp mode)
+    c.reset()
+    c.step((0, 0, 1.4), (0, 0, 0.1), (1, 0, 0, 0), (0, 0, 1.5), (0, 0, 0), (0, 0, 0), 0.0)
+    assert c.a_cmd[2] == pytest.approx(-kp * (-0.1) - kd * 0.1, rel=1e-12)
+    # horizontal: one vector limit along the error direction, a_avail = g tan(max_tilt)
+    c.reset()
+    a_h = f * g * np.tan(np.radians(p["position.max_tilt_deg"]))
+    e = np.array([3.0, 4.0])                           # |e| = 5 m
+    vh = -np.sqrt(2 * a_h * 5.0) * e / 5.0             # closing at the curve speed
+    c.step((e[0], e[1], 1.5), (vh[0], vh[1], 0), (1, 0, 0, 0), (0, 0, 1.5), (0, 0, 0), (0, 0, 0), 0.0)
+    assert np.allclose(c.a_cmd[0:2], 0.0, atol=1e-9)

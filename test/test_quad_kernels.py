@@ -252,3 +252,23 @@ def test_estimator_arrays_are_the_public_state():
     assert p == (1.0, 2.0, 3.0) and v == pytest.approx((0.1, 0.2, 0.3)) and q == (1.0, 0.0, 0.0, 0.0)
     est.update_imu(0.002, (0.0, 0.0, 9.80665), (0.0, 0.0, 0.0))
     assert est.position.t == pytest.approx(0.002) and est.position.p[2] == pytest.approx(3.0 + 0.3 * 0.002)
+
+
+@pytest.mark.parametrize("engine", ["numba", "python"])
+def test_divergence_inside_the_compiled_loop_raises_the_same_error(engine):
+    """A state the 1 ms RK4 step cannot integrate (body rate 3000 rad/s) stops both runners with the plant's
+    divergence message at the same simulated time."""
+    sim = QuadSim(load_scenario(str(config_path("scenarios", "quad_hover.yaml"))), None, False, engine=engine)
+    reset = sim.plant.reset
+
+    def spun_up_reset(*a, **kw):
+        reset(*a, **kw)
+        x = sim.plant.state
+        x[10:13] = (3000.0, -2000.0, 1000.0)
+        sim.plant.set_state(x)
+
+    sim.plant.reset = spun_up_reset
+    from flightwind_ros.core.errors import SimulationError
+
+    with pytest.raises(SimulationError, match=r"quaternion norm drifted .* at t = 0\.001000 s"):
+        sim.run(0.1)

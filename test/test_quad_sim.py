@@ -69,12 +69,24 @@ def test_wind_step_passes_seed_criteria(tmp_path):
 
 
 def test_anti_windup_prevents_overshoot_of_saturated_altitude_step():
+    """10 m altitude set-point step (1.5 -> 11.5 m): thrust saturates for ~1 s, then the braking curve limits the
+    climb. Protected integrator (conditional integration + bound): it recovers with little overshoot (<= 10 %);
+    unprotected: the integral winds up over the climb and the vehicle overshoots by more than the step (> 100 %).
+
+    Why the protected case used to overshoot 51 %: not the integrator (it was frozen) but the linear LQR law
+    itself under asymmetric thrust limits. At full thrust the F450 climbs at +15.6 m/s²; the linear PD switches
+    to braking at 13.7 m/s, but cutting thrust to f_min only gives g - f_min/m = 8.8 m/s² of deceleration, so it
+    coasts ~5 m past the target. The position loop now limits the closing speed its proportional term asks for
+    to the braking curve sqrt(2 f a_avail |e|) (lqr_position.py), which keeps the climb brakeable; small errors
+    (< 0.5 m vertically) keep the exact LQR law.
+    """
     ov = {"trajectory": {"end_m": [0.0, 0.0, 11.5], "duration_s": 8.0}, "scenario": {"duration_s": 8.0}}
     prot = run_scenario(sc("quad_step"), overrides=ov, controller_overrides={"position.anti_windup": "clamp"})
     raw = run_scenario(sc("quad_step"), overrides=ov, controller_overrides={"position.anti_windup": "none"})
     o_p = prot.metrics["step_response"]["z"]["overshoot_pct"]
     o_r = raw.metrics["step_response"]["z"]["overshoot_pct"]
-    assert o_r > 100 and o_p < 0.5 * o_r, (o_p, o_r)
+    assert o_p <= 10.0 and o_r > 100.0, (o_p, o_r)
+    assert prot.metrics["step_response"]["z"]["settling_time_s"] < 4.0
 
 
 def test_bandwidth_rule_rejects_slow_attitude_loop():
@@ -134,7 +146,23 @@ def test_cli_json(capsys):
     assert t["bandwidth_rule"]["pass"] and t["inner"]["roll"]["phase_margin_deg"] > 30
 
 
+def test_payload_endurance_equals_analytic_hover_endurance_short_pack():
+    """The seed pump (3.0 kg) hovering until the reserve on a 0.25 Ah pack (~22 s instead of 7.4 min): the
+    closed-loop hover time and energy equal the quasi-static integral of `flightwind quad endurance`,
+    ∫ dQ / I_hover(SoC) with battery sag (independent: static hover trim per SoC, no controller, no dynamics)."""
+    ov = {"vehicle": {"overrides": {"battery": {"capacity_ah": 0.25}}}, "scenario": {"duration_s": 120.0}}
+    m = run_scenario(sc("quad_payload_endurance"), overrides=ov).metrics
+    e = m["endurance"]
+    assert e["reached_reserve"] and e["capacity_ah"] == 0.25 and m["final_soc"] == pytest.approx(0.2, abs=5e-3)  # last 10 Hz log row
+    assert 15.0 < e["hover_time_s"] < 30.0
+    assert e["hover_time_min"] == pytest.approx(e["analytic_hover_time_min"], rel=0.01)
+    assert e["energy_used_wh"] == pytest.approx(e["analytic_energy_wh"], rel=0.01)
+    assert e["min_battery_voltage_v"] < 14.5 and e["mean_power_w"] == pytest.approx(472.0, rel=0.03)
+
+
 @pytest.mark.slow
 def test_payload_endurance_runs_to_reserve():
     m = run_scenario(sc("quad_payload_endurance")).metrics
     assert m["stopped"] and m["final_soc"] <= 0.21 and max(m["tracking_max_m"].values()) < 0.05
+    e = m["endurance"]
+    assert e["hover_time_min"] == pytest.approx(e["analytic_hover_time_min"], rel=0.01)

@@ -23,6 +23,9 @@
       thrust_margin: 0.9           # keep 10 % of the thrust for attitude control
       integral_limit_m_s2: 3.0
       anti_windup: clamp
+      # large errors: closing speed <= sqrt(2 * 0.5 * available deceleration * |e|), so a saturated climb
+      # stays brakeable (0 = pure linear LQR law); small errors (< 0.5 m in z, 2 m in x/y) are unaffected
+      braking_fraction: 0.5
     attitude:
       law: pid                     # pid | sliding_mode
       rate_hz: 1000.0              # Pixhawk-class 1 kHz inner loop (seed)

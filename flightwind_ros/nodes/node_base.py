@@ -88,6 +88,11 @@ class RateTimer:
         self._t0 = self._clock.now().nanoseconds
         self.timer = node.create_timer(self.period_ns * 1e-9, self._fire)
 
+    def next_deadline_ns(self) -> int:
+        """Clock time of the next call (lockstep advances the clock to the earliest of these)."""
+        now = self._clock.now().nanoseconds
+        return self._t0 + ((now - self._t0) // self.period_ns + 1) * self.period_ns
+
     def _fire(self) -> None:
         now = self._clock.now().nanoseconds
         k = (now - self._t0) // self.period_ns
@@ -117,7 +122,7 @@ class FlightwindNode(Node):
         ns = (cls.NAMESPACE if namespace is None else namespace).rstrip("/")
         return {(t if t.startswith("/") else f"{ns}/{t}"): v for t, v in cls.PUBLICATIONS.items()}
 
-    def __init__(self, **kwargs):
+    def __init__(self, autostart: bool = True, **kwargs):
         kwargs.setdefault("namespace", self.NAMESPACE or None)
         if kwargs["namespace"] is None:
             del kwargs["namespace"]
@@ -132,10 +137,26 @@ class FlightwindNode(Node):
         self._cpu0 = time.process_time()
         self.setup()
         self._gate_deadline = time.monotonic() + self.params["start_timeout_s"]
-        if self.params["min_subscribers"] > 0 and self.pubs:
+        if not autostart:
+            pass   # the lockstep loop calls _begin() once every node exists
+        elif self.params["min_subscribers"] > 0 and self.pubs:
             self._gate = self.create_timer(0.02, self._check_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._begin()
+
+    # QoS event handlers (incompatible QoS, liveliness, ...) are not created: each adds entities to
+    # every executor wait set, and the lockstep loop waits thousands of times per simulated second.
+    def create_subscription(self, *args, **kwargs):
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        kwargs.setdefault("event_callbacks", SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(*args, **kwargs)
+
+    def create_publisher(self, *args, **kwargs):
+        from rclpy.event_handler import PublisherEventCallbacks
+
+        kwargs.setdefault("event_callbacks", PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
 
     # ------------------------------------------------------------------ to override
     def setup(self) -> None:

@@ -27,6 +27,17 @@ reference fixes the heading; the collective thrust is f projected on the current
 body z axis (Mellinger & Kumar 2011). Anti-windup: the integral of an axis is
 frozen while that axis's acceleration is saturated in the direction the error pushes
 (conditional integration, Åström & Hägglund 2006 §3.5), and bounded.
+
+Braking curve (large errors). Written as a velocity loop, the proportional part asks for a closing
+speed c = (kp/kd)·|e|; a linear law lets the vehicle reach speeds it cannot brake: climbing 10 m at
+full thrust (+15.6 m/s² on the F450) it switches to braking at 13.7 m/s, but only g − f_min/m =
+8.8 m/s² of deceleration exist, so it overshoots by ~50 % whatever the integrator does. The
+closing speed is therefore limited to the braking curve sqrt(2 f a_avail |e|) (the speed from which
+the fraction f of the available deceleration stops the vehicle exactly at the reference; f < 1
+leaves margin for the attitude and motor lag), with a_avail = g − f_min/m (approaching from below),
+f_max/m − g (from above), g tan(max_tilt) horizontally (a vector limit on x/y). Small errors
+(|e| < 2 f a_avail (kd/kp)², 0.5 m vertically, 2 m horizontally by default) keep the LQR law
+exactly; while the curve limits an axis its integral is frozen (the loop is saturated there).
 """
 from __future__ import annotations
 
@@ -57,6 +68,10 @@ LQR_POSITION_PARAMS = [
     Param("position.anti_windup", "clamp", "integrator protection when the command saturates",
           choices=("clamp", "none")),
     Param("position.feedforward", True, "add the reference acceleration to the command"),
+    Param("position.braking_fraction", 0.5,
+          "braking curve: the proportional term never asks for a closing speed above sqrt(2 f a_avail |e|), "
+          "a_avail the deceleration the thrust/tilt limits leave (f = this fraction; 0 = linear law only)",
+          "", min=0.0, max=1.0),
 ]
 
 
@@ -156,6 +171,7 @@ class LQRPositionController:
         self.i_limit = self.p["position.integral_limit_m_s2"]
         self.clamp = self.p["position.anti_windup"] == "clamp"
         self.ff = 1.0 if self.p["position.feedforward"] else 0.0
+        self.brake = self.p["position.braking_fraction"]
         self.reset()
 
     def set_max_thrust(self, max_total_thrust_n: float) -> None:
@@ -169,16 +185,50 @@ class LQRPositionController:
         self.saturated = False
         self.a_cmd = (0.0, 0.0, 0.0)
 
+    def _braking_curve(self, e, pterm) -> tuple:
+        """Limit the proportional terms ``pterm`` (= kp e, m/s²) in place to kd × the braking-curve speed."""
+        f = self.brake
+        if f <= 0.0:
+            return (False, False, False)
+        m, g = self.mass_kg, self.g
+        lim = [False, False, False]
+        # vertical: e < 0 means below the reference, moving up, braked by cutting thrust
+        ki, kp, kd = self.gains[2]
+        if kp > 0 and kd > 0:
+            a_av = (g - self.f_min / m) if e[2] < 0 else (self.f_max / m - g)
+            if a_av > 0:
+                c_max = math.sqrt(2.0 * f * a_av * abs(e[2]))
+                if abs(pterm[2]) > kd * c_max:
+                    pterm[2] = math.copysign(kd * c_max, e[2])
+                    lim[2] = True
+        # horizontal: one vector limit (keeps the direction of the error)
+        kdx, kdy = self.gains[0][2], self.gains[1][2]
+        if kdx > 0 and kdy > 0:
+            cx, cy = pterm[0] / kdx, pterm[1] / kdy      # closing velocity asked by the P-term
+            c = math.hypot(cx, cy)
+            eh = math.hypot(e[0], e[1])
+            c_max = math.sqrt(2.0 * f * g * self.tan_tilt * eh)
+            if c > c_max:
+                k = c_max / c
+                pterm[0] *= k
+                pterm[1] *= k
+                lim[0] = lim[1] = True
+        return tuple(lim)
+
     def step(self, pos, vel, q, ref_pos, ref_vel, ref_acc, ref_yaw: float) -> tuple:
         """One sample. ``pos, vel, ref_*`` are 3-sequences (m, m/s, m/s²), ``q`` the attitude (wxyz)."""
         m, g, dt = self.mass_kg, self.g, self.dt_s
         a = [0.0, 0.0, 0.0]
         e = [0.0, 0.0, 0.0]
+        pterm = [0.0, 0.0, 0.0]
+        for i in range(3):
+            e[i] = pos[i] - ref_pos[i]
+            pterm[i] = self.gains[i][1] * e[i]
+        limited = self._braking_curve(e, pterm)
         for i in range(3):
             ki, kp, kd = self.gains[i]
-            e[i] = pos[i] - ref_pos[i]
             ed = vel[i] - ref_vel[i]
-            a[i] = self.ff * ref_acc[i] - kp * e[i] - kd * ed - ki * self.integral[i]
+            a[i] = self.ff * ref_acc[i] - pterm[i] - kd * ed - ki * self.integral[i]
         # thrust vector and its saturation: vertical first, then tilt / magnitude
         fx, fy, fz = m * a[0], m * a[1], m * (a[2] + g)
         fz_s = min(max(fz, self.f_min), self.f_max)
@@ -196,6 +246,8 @@ class LQRPositionController:
             de = e[i] * dt
             if self.clamp and sat[i] and (-ki * de) * (a[i] - a_s[i]) > 0:
                 continue  # integrating would push further into saturation
+            if self.clamp and limited[i]:
+                continue  # on the braking curve: the proportional term is saturated on this axis
             v = self.integral[i] + de
             if self.clamp and ki > 0:
                 bound = lim / ki

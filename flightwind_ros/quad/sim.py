@@ -201,7 +201,31 @@ class QuadSim:
                         "plant_dt_s": dt, "attitude_rate_hz": 1.0 / ctrl.dt_s,
                         "position_rate_hz": self.ctrl_params["position.rate_hz"],
                         "trajectory_time_scale": self.time_scale, "stopped": stopped, "engine": self.engine})
+        if stop_reserve:
+            metrics["endurance"] = self.endurance_figures(metrics, sim_t, stopped is not None)
         return SimResult(data, metrics, sc, info)
+
+    def endurance_figures(self, metrics: Mapping, sim_t: float, reached_reserve: bool) -> dict:
+        """Endurance figure of a run that hovers until the battery reserve, next to the analytic hover endurance.
+
+        The analytic value is the quasi-static integral ∫ dQ / I_hover(SoC) of ``flightwind quad endurance``
+        (out of ground effect, steady hover trim with battery sag at every state of charge).
+        """
+        from flightwind_ros.quad.plant_cli import endurance_analytic
+
+        veh = self.vehicle
+        e_wh = metrics.get("energy_used_wh") or 0.0
+        ana = endurance_analytic(veh)
+        out = {"hover_time_s": sim_t, "hover_time_min": sim_t / 60.0, "reached_reserve": reached_reserve,
+               "from_soc": float(veh.params["battery.initial_soc"]), "to_soc": float(veh.params["battery.reserve_soc"]),
+               "capacity_ah": float(veh.params["battery.capacity_ah"]), "total_mass_kg": veh.total_mass_kg,
+               "min_battery_voltage_v": metrics.get("min_battery_voltage_v"), "energy_used_wh": e_wh,
+               "mean_power_w": e_wh * 3600.0 / sim_t if sim_t > 0 else None,
+               "analytic_hover_time_min": ana["minutes"], "analytic_energy_wh": ana["energy_wh"],
+               "analytic_stop": ana["stop"]}
+        if reached_reserve and ana["minutes"] > 0:
+            out["time_error_pct"] = 100.0 * (sim_t / 60.0 / ana["minutes"] - 1.0)
+        return out
 
     def _loop_reference(self, c: dict):
         """The readable runner loop: every object stepped by its own method, one plant step at a time."""

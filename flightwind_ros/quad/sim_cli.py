@@ -44,6 +44,13 @@ def _summary(m: dict) -> str:
     if m.get("disturbance"):
         d = m["disturbance"]
         lines.append(f"  disturbance test: {'PASS' if d['pass'] else 'FAIL'} — " + "; ".join(d["reasons"]))
+    en = m.get("endurance")
+    if en:
+        lines.append(f"  endurance: hover {en['hover_time_min']:.2f} min from SoC {en['from_soc']:.2f} to "
+                     f"{en['to_soc']:.2f}{'' if en['reached_reserve'] else ' (reserve NOT reached)'} "
+                     f"(analytic {en['analytic_hover_time_min']:.2f} min), {en['total_mass_kg']:.2f} kg, "
+                     f"mean {en['mean_power_w']:.0f} W, energy {en['energy_used_wh']:.1f} Wh, "
+                     f"min {en['min_battery_voltage_v']:.2f} V")
     if m.get("stopped"):
         lines.append(f"  stopped: {m['stopped']}")
     return "\n".join(lines)

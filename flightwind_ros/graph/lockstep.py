@@ -1,0 +1,261 @@
+"""Lockstep: the graph's nodes composed in one process, driven by a clock loop.
+
+Design (b) of DESIGN.md, chosen over a cross-process clock master with per-step
+acknowledgements:
+
+* every node of the scenario is instantiated in one process (as a ROS 2 component
+  container does), each with its own resolved parameter file and its simulated clock;
+  they still talk only through topics (DDS, intra-process delivery), and the recorder
+  records them like in a real-time run;
+* the loop advances simulated time to the next timer deadline of any node (an event
+  clock: no empty steps), publishes ``/clock``, and runs callbacks with a zero-timeout
+  wait until nothing is ready any more: every message published at this instant has
+  been consumed, and everything its consumers published in turn, before time moves.
+
+Why not (a): on these 2-core machines each lockstep instant would need a round trip
+through every process (clock -> plant -> estimator -> controller -> plant -> ack), about
+five DDS hops of 0.1-0.5 ms each, plus distributed termination detection to know that
+data-triggered chains are complete; 500 instants per simulated second would make the
+graph slower than real time. In one process, a chain completes inside one spin, delivery
+is synchronous, and the order of callbacks within an instant is fixed (the single-threaded
+executor serves timers, then subscriptions in creation order), so two runs with the same
+seed produce identical message data regardless of machine load, and the run goes as fast
+as the CPU allows.
+
+Ordering within an instant (what makes the graph reproduce the batch runner): timers due at
+t run first (plant tick: integrate to t and sample the sensors; trajectory; wind), then the
+data-triggered chain: estimator (IMU at t, then GPS/baro/mag of t) -> estimate(t) ->
+controller -> motor_command(t), which the plant applies over [t, t + T) like the batch
+runner's zero-order hold.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import sys
+import time
+
+log = logging.getLogger("flightwind.lockstep")
+
+
+def _wait_for_matching(nodes, executor, timeout_s: float = 60.0) -> None:
+    """Block until DDS has matched every publisher with every subscription of its topic in the process.
+
+    Discovery is asynchronous even within one process: a message published before its
+    reader is matched is lost, which would make the first instants differ between runs.
+    """
+    from collections import Counter
+
+    from flightwind_ros.core.errors import SimulationError
+
+    subs = Counter()
+    pubs = Counter()
+    for n in nodes:
+        for s in n.subscriptions:
+            subs[s.topic_name] += 1
+        for p in n.publishers:
+            pubs[p.topic_name] += 1
+    deadline = time.monotonic() + timeout_s
+    while True:
+        missing = [(n.get_name(), p.topic_name) for n in nodes for p in n.publishers
+                   if subs[p.topic_name] and p.get_subscription_count() < subs[p.topic_name]]
+        missing += [(n.get_name(), s.topic_name) for n in nodes for s in n.subscriptions
+                    if pubs[s.topic_name] and s.get_publisher_count() < pubs[s.topic_name]]
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise SimulationError(f"DDS discovery did not match {missing[:5]} within {timeout_s} s")
+        executor.spin_once(timeout_sec=0.01)
+
+
+class DeliveryLedger:
+    """Counts messages published and callbacks run, to know when an instant is complete.
+
+    Intra-process DDS delivery is not synchronous with the executor's wait set (measured:
+    a message published in a callback was sometimes not yet visible to a zero-timeout wait,
+    so the instant ended early and its consumers ran one instant late). Every publisher
+    and subscription of the composed nodes is instrumented: the instant is complete when
+    every message published so far has been delivered to every subscription of its topic.
+    """
+
+    def __init__(self, nodes):
+        from collections import Counter
+
+        self.n_subs = Counter()
+        self.published = 0
+        self.expected = 0
+        self.delivered = 0
+        for n in nodes:
+            for sub in n.subscriptions:
+                self.n_subs[sub.topic_name] += 1
+        for n in nodes:
+            for pub in n.publishers:
+                self._wrap_publisher(pub)
+            for sub in n.subscriptions:
+                self._wrap_subscription(sub)
+
+    def _wrap_publisher(self, pub) -> None:
+        inner = pub.publish
+        fan_out = self.n_subs[pub.topic_name]
+
+        def publish(msg, _inner=inner, _k=fan_out):
+            _inner(msg)
+            self.expected += _k
+        pub.publish = publish
+
+    def _wrap_subscription(self, sub) -> None:
+        inner = sub.callback
+
+        def callback(*a, _inner=inner):
+            self.delivered += 1
+            return _inner(*a)
+        sub.callback = callback
+
+    @property
+    def in_flight(self) -> int:
+        return self.expected - self.delivered
+
+
+def run_plan(plan_file: str) -> int:
+    """Run a lockstep plan (JSON: nodes with module/class/params file, duration); return an exit code."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor, TimeoutException
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.time import Time
+    from rosgraph_msgs.msg import Clock
+
+    from flightwind_ros.core.errors import SimulationError
+    from flightwind_ros.core.params import ConfigError
+    from flightwind_ros.graph.scenario import node_class
+
+    with open(plan_file, encoding="utf-8") as fh:
+        plan = json.load(fh)
+    stop = {"flag": False}
+
+    def handler(signum, _frame):
+        stop["flag"] = True
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    nodes = []
+    rc = 0
+    executor = SingleThreadedExecutor()
+    wall0 = time.monotonic()
+    t_end_ns = int(round(float(plan["duration_s"]) * 1e9))
+    t_ns = 0
+    try:
+        for spec in plan["nodes"]:
+            cls = node_class(spec["executable"])
+            if cls is None:
+                raise ConfigError(f"nodes.{spec['name']}.executable", spec["executable"],
+                                  "lockstep composes our nodes only (a foreign node such as the MAVLink bridge "
+                                  "needs a real-time run)")
+            cli = ["--ros-args", "-r", f"__node:={spec['name']}", "--params-file", spec["params_file"],
+                   "-p", "start_type_description_service:=false"]
+            try:
+                # no parameter services: nobody can reach them inside the loop, and every service is
+                # one more entity in each of the loop's wait sets
+                node = cls(cli_args=cli, autostart=False, start_parameter_services=False)
+            except ConfigError as exc:
+                print(f"{spec['name']}: configuration error: {exc}", file=sys.stderr, flush=True)
+                return 2
+            clock = node.get_clock()
+            clock._set_ros_time_is_active(True)
+            clock.set_ros_time_override(Time(nanoseconds=0, clock_type=clock.clock_type))
+            nodes.append(node)
+            executor.add_node(node)
+        clock_node = rclpy.create_node("lockstep_clock")
+        clock_pub = clock_node.create_publisher(Clock, "/clock", 10)
+        executor.add_node(clock_node)
+        _wait_for_matching(nodes + [clock_node], executor)
+        ledger = DeliveryLedger(nodes + [clock_node])
+        for n in nodes:
+            n._begin()
+
+        def drain() -> int:
+            n_done = 0
+            deadline = None
+            while True:
+                wait = 0.0 if ledger.in_flight <= 0 else 0.05
+                try:
+                    handler_, _, _ = executor.wait_for_ready_callbacks(timeout_sec=wait)
+                except TimeoutException:
+                    if ledger.in_flight <= 0:
+                        return n_done
+                    deadline = deadline or time.monotonic() + 10.0
+                    if time.monotonic() > deadline:
+                        raise SimulationError(f"{ledger.in_flight} message(s) published at t = {t_ns * 1e-9:.6f} s "
+                                              f"were never delivered (a best-effort queue overflowed?)")
+                    continue
+                handler_()
+                exc = handler_.exception()
+                if exc is not None:
+                    raise exc
+                n_done += 1
+
+        drain()
+        loop0 = time.monotonic()
+        steps = 0
+        next_report = time.monotonic() + 2.0
+        while not stop["flag"]:
+            deadlines = [t.next_deadline_ns() for n in nodes for t in n.timers_]
+            if not deadlines:
+                break
+            t_next = min(deadlines)
+            if t_next > t_end_ns:
+                break
+            t_ns = t_next
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
+            for n in nodes:
+                c = n.get_clock()
+                c.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=c.clock_type))
+            clock_pub.publish(msg)
+            drain()
+            steps += 1
+            if time.monotonic() > next_report:
+                next_report = time.monotonic() + 2.0
+                wall = time.monotonic() - loop0
+                print(f"[lockstep] t = {t_ns * 1e-9:7.2f} / {t_end_ns * 1e-9:.2f} s "
+                      f"({t_ns * 1e-9 / wall:.2f}x real time)", file=sys.stderr, flush=True)
+        wall = time.monotonic() - wall0
+        loop = time.monotonic() - loop0
+        print(f"[lockstep] done: {t_ns * 1e-9:.3f} s simulated in {loop:.2f} s wall after {wall - loop:.1f} s "
+              f"start-up ({t_ns * 1e-9 / max(loop, 1e-9):.2f}x real time, {steps} instants)",
+              file=sys.stderr, flush=True)
+        if plan.get("summary_file"):
+            with open(plan["summary_file"], "w", encoding="utf-8") as fh:
+                json.dump({"sim_time_s": t_ns * 1e-9, "loop_wall_s": loop, "startup_wall_s": wall - loop,
+                           "instants": steps, "real_time_factor": t_ns * 1e-9 / max(loop, 1e-9)}, fh)
+    except SimulationError as exc:
+        print(f"lockstep: simulation stopped at t = {t_ns * 1e-9:.3f} s: {exc}", file=sys.stderr, flush=True)
+        rc = 3
+    except ConfigError as exc:
+        print(f"lockstep: configuration error: {exc}", file=sys.stderr, flush=True)
+        rc = 2
+    finally:
+        for n in nodes:
+            try:
+                n.finish()
+                n.write_stats()
+            except Exception as exc:  # keep finalising the others (the bag above all)
+                print(f"{n.get_name()}: error at shutdown: {exc}", file=sys.stderr, flush=True)
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m flightwind_ros.graph.lockstep PLAN.json``."""
+    ap = argparse.ArgumentParser(description="run a resolved graph plan in lockstep (one process)")
+    ap.add_argument("plan")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+    return run_plan(a.plan)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,234 @@
+"""The graph runner: what ``ros2 launch`` would do, for a graph scenario.
+
+Real time: every node is its own process (the console script, or ``python -m`` when the
+script is not installed) with its resolved parameter file; the recorder starts first and
+every other node waits (start-up gate) until its publishers have a subscriber, so the bag
+holds every message. Logs are prefixed ``[node]``. If a node exits before the end, the
+others are stopped and the run reports which one and why (exit code, last log lines).
+At the end: SIGINT to every node (the recorder last, so it records the final messages),
+then SIGTERM and SIGKILL after timeouts, by PID. Lockstep: one process composes the nodes
+(:mod:`flightwind_ros.graph.lockstep`).
+
+Every run gets its own ``ROS_DOMAIN_ID`` (unless the user set one) and discovery on
+loopback only, so concurrent runs never hear each other.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flightwind_ros.core.errors import SimulationError
+
+from .scenario import GraphPlan
+
+log = logging.getLogger("flightwind.run")
+
+
+@dataclass
+class RunResult:
+    """Outcome of a graph run."""
+
+    ok: bool
+    run_dir: Path
+    bag: Path | None
+    lockstep: bool
+    wall_s: float
+    failed_node: str | None = None
+    reason: str = ""
+    stats: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+
+
+def run_environment(env: dict | None = None) -> dict:
+    """Environment of the node processes: own ROS domain unless set, discovery on loopback."""
+    env = dict(os.environ if env is None else env)
+    if "ROS_DOMAIN_ID" not in env:
+        env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+    return env
+
+
+def node_command(executable: str) -> list[str]:
+    """Command that starts one of our node executables (the console script next to python)."""
+    script = Path(sys.executable).parent / executable
+    if script.exists():
+        return [str(script)]
+    return [sys.executable, "-m", f"flightwind_ros.nodes.{executable}"]
+
+
+class _Proc:
+    def __init__(self, name: str, cmd: list[str], env: dict, log_tail: int = 30, echo: bool = True):
+        self.name = name
+        self.cmd = cmd
+        self.tail: deque = deque(maxlen=log_tail)
+        self.ready = threading.Event()
+        self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  bufsize=1, start_new_session=True)
+        self.echo = echo
+        self.t = threading.Thread(target=self._pump, daemon=True)
+        self.t.start()
+
+    def _pump(self) -> None:
+        for line in self.p.stdout:
+            line = line.rstrip("\n")
+            self.tail.append(line)
+            if "recording to" in line or "ready" in line:
+                self.ready.set()
+            if self.echo:
+                sys.stderr.write(f"[{self.name}] {line}\n")
+                sys.stderr.flush()
+
+    def poll(self):
+        return self.p.poll()
+
+    def stop(self, sig_timeouts=((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0))) -> int:
+        for sig, timeout in sig_timeouts:
+            if self.p.poll() is not None:
+                break
+            try:
+                self.p.send_signal(sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                log.warning("%s (pid %d) did not stop on %s", self.name, self.p.pid, sig.name)
+        rc = self.p.wait()
+        self.t.join(2.0)
+        return rc
+
+
+def _describe_exit(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f"killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"killed by signal {-rc}"
+    return {2: "exit code 2 (configuration error)", 3: "exit code 3 (simulation stopped)"}.get(rc, f"exit code {rc}")
+
+
+def prepare(plan: GraphPlan, run_dir: Path, bag: Path | None, lockstep: bool) -> dict:
+    """Write param files, run_info.json and the recorder's settings into ``run_dir``; return paths."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    stats_dir = run_dir / "stats"
+    stats_dir.mkdir(exist_ok=True)
+    has_recorder = any(n.executable == "bag_recorder" for n in plan.nodes)
+    info_path = run_dir / "run_info.json"
+    for n in plan.nodes:
+        if not n.ours:
+            continue
+        n.params["stats_file"] = str(stats_dir / f"{n.name}.json")
+        if n.executable == "bag_recorder":
+            n.params["bag_path"] = str(bag)
+            n.params["run_info_file"] = str(info_path)
+            if plan.record_topics:
+                n.params["topics"] = list(plan.record_topics)
+            n.params["discover"] = not lockstep
+        elif has_recorder and not lockstep:
+            n.params["min_subscribers"] = 1
+    info = plan.run_info()
+    info["lockstep"] = lockstep
+    info_path.write_text(json.dumps(info, indent=1, default=str), encoding="utf-8")
+    files = plan.write_param_files(run_dir / "params")
+    return {"params": files, "stats_dir": stats_dir, "run_info": info_path}
+
+
+def collect_stats(stats_dir: Path) -> dict:
+    out = {}
+    for f in sorted(Path(stats_dir).glob("*.json")):
+        try:
+            out[f.stem] = json.loads(f.read_text())
+        except (OSError, ValueError):
+            pass
+    return out
+
+
+def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLike | None = None,
+              lockstep: bool = False, echo_logs: bool = True, env: dict | None = None,
+              start_timeout_s: float = 60.0) -> RunResult:
+    """Run ``plan`` (real time or lockstep) for ``plan.duration_s``; leave a finished bag."""
+    run_dir = Path(run_dir)
+    has_recorder = any(n.executable == "bag_recorder" for n in plan.nodes)
+    bag = Path(bag) if bag is not None else (run_dir / "bag" if has_recorder else None)
+    if bag is not None and bag.exists():
+        if any(bag.iterdir()):
+            raise FileExistsError(f"bag folder {bag} exists and is not empty; choose another --bag")
+        bag.rmdir()
+    paths = prepare(plan, run_dir, bag, lockstep)
+    env = run_environment(env)
+    log.info("run %s: %s, %.1f s, ROS_DOMAIN_ID=%s, folder %s", plan.name, "lockstep" if lockstep else "real time",
+             plan.duration_s, env["ROS_DOMAIN_ID"], run_dir)
+    wall0 = time.monotonic()
+    if lockstep:
+        return _run_lockstep(plan, run_dir, bag, paths, env, echo_logs, wall0)
+    procs: list[_Proc] = []
+    failed = None
+    reason = ""
+    try:
+        order = sorted(plan.nodes, key=lambda n: n.executable != "bag_recorder")
+        for n in order:
+            cmd = node_command(n.executable) + ["--ros-args", "-r", f"__node:={n.name}",
+                                                "--params-file", paths["params"][n.name]]
+            pr = _Proc(n.name, cmd, env, echo=echo_logs)
+            procs.append(pr)
+            if n.executable == "bag_recorder":
+                if not pr.ready.wait(start_timeout_s):
+                    failed, reason = n.name, "did not report 'recording to' in time"
+                    break
+        t_start = time.monotonic()
+        while failed is None and time.monotonic() - t_start < plan.duration_s:
+            for pr in procs:
+                rc = pr.poll()
+                if rc is not None:
+                    failed = pr.name
+                    reason = f"{pr.name} exited early ({_describe_exit(rc)}); last log lines:\n  " + \
+                        "\n  ".join(list(pr.tail)[-8:])
+                    break
+            time.sleep(0.05)
+    finally:
+        # the recorder last: it records until everything else has stopped
+        for pr in sorted(procs, key=lambda p: p.name == "bag_recorder" or "recorder" in p.name):
+            rc = pr.stop()
+            if failed is None and rc not in (0, -signal.SIGINT, 130):
+                failed, reason = pr.name, f"{pr.name} failed at shutdown ({_describe_exit(rc)})"
+    wall = time.monotonic() - wall0
+    if failed:
+        log.error("run stopped: %s", reason)
+    return RunResult(failed is None, run_dir, bag, False, wall, failed, reason, collect_stats(paths["stats_dir"]))
+
+
+def _run_lockstep(plan: GraphPlan, run_dir: Path, bag: Path | None, paths: dict, env: dict, echo: bool,
+                  wall0: float) -> RunResult:
+    plan_file = run_dir / "lockstep_plan.json"
+    summary = run_dir / "lockstep_summary.json"
+    plan_file.write_text(json.dumps({
+        "duration_s": plan.duration_s, "summary_file": str(summary),
+        "nodes": [{"name": n.name, "executable": n.executable, "params_file": paths["params"][n.name]}
+                  for n in plan.nodes]}, indent=1), encoding="utf-8")
+    pr = _Proc("lockstep", [sys.executable, "-m", "flightwind_ros.graph.lockstep", str(plan_file)], env, echo=echo)
+    try:
+        rc = pr.p.wait()
+    except KeyboardInterrupt:
+        rc = pr.stop()
+    pr.t.join(2.0)
+    wall = time.monotonic() - wall0
+    ok = rc == 0
+    reason = "" if ok else f"lockstep process {_describe_exit(rc)}; last log lines:\n  " + "\n  ".join(list(pr.tail)[-8:])
+    summ = json.loads(summary.read_text()) if summary.exists() else {}
+    if not ok:
+        log.error("run stopped: %s", reason)
+    return RunResult(ok, run_dir, bag, True, wall, None if ok else "lockstep", reason,
+                     collect_stats(paths["stats_dir"]), summ)

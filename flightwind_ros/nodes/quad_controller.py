@@ -1,0 +1,126 @@
+"""quad_controller: LQR position loop -> attitude PID (or sliding mode) -> X mixer.
+
+Wraps :class:`flightwind_ros.quad.controller.QuadController`. Runs one attitude
+sample per state message (``/quad/estimate``, or the truth ``/quad/odometry`` with
+``state_source: odometry``): the loop is triggered by the sensor data as on a
+flight controller, the position loop runs every ``attitude.rate_hz /
+position.rate_hz`` samples inside the core. The reference is the latest
+``/quad/reference``, the battery voltage the latest ``/quad/battery``. Publishes
+``/quad/motor_command`` (JointState rotor_0..3, ``effort`` = throttle 0..1, reliable)
+and ``/quad/status``. Sensor-to-actuator latency (state stamp = IMU sample time ->
+command publish) is measured per sample and written to the stats file.
+"""
+from __future__ import annotations
+
+import sys
+
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import BatteryState, JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from flightwind_ros.core.params import Param, ParamSchema, subtree
+from flightwind_ros.quad.controller import CONTROLLER_SCHEMA
+from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
+
+from .msg_util import diagnostic, ns_from_stamp
+from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, percentile_summary, run_node
+from .quad_sensors import odometry_world_velocity
+from .ros_params import merge_schemas
+
+ROTORS = ["rotor_0", "rotor_1", "rotor_2", "rotor_3"]
+
+NODE_SCHEMA = ParamSchema("quad_controller", [
+    Param("state_source", "estimate", "state the controller uses", choices=("estimate", "odometry")),
+    Param("status_rate_hz", 2.0, "diagnostics rate (in attitude samples)", "Hz", min=0.1, max=100.0),
+])
+SCHEMA = merge_schemas("quad_controller", {"": NODE_SCHEMA, "vehicle": VEHICLE_SCHEMA,
+                                           "controller": CONTROLLER_SCHEMA})
+
+
+class QuadControllerNode(FlightwindNode):
+    """ROS wrapper of QuadController."""
+
+    NODE_NAME = "quad_controller"
+    NAMESPACE = "/quad"
+    SCHEMA = SCHEMA
+    PUBLICATIONS = {"motor_command": ("sensor_msgs/msg/JointState", "command"),
+                    "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream")}
+
+    def setup(self) -> None:
+        from flightwind_ros.quad.controller import QuadController, Reference
+        from flightwind_ros.quad.vehicle import Vehicle
+
+        p = self.params
+        veh = Vehicle.from_flat(subtree(p, "vehicle"))
+        cp = subtree(p, "controller")
+        self.ctrl = QuadController(cp, veh)
+        self.Reference = Reference
+        self.ref = None
+        self.v_batt = None
+        self.t_first_ns = None
+        self.samples = 0
+        self.n_status = max(1, int(round(cp["attitude.rate_hz"] / p["status_rate_hz"])))
+        self.latency_ns: list[int] = []
+        self.publisher("motor_command")
+        self.publisher("status")
+        self._cmd = JointState()
+        self._cmd.name = ROTORS
+        # battery and reference before the trigger: under lockstep the executor serves them first
+        self.create_subscription(BatteryState, "battery", self._on_battery, SENSOR_SUB_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, SENSOR_SUB_QOS)
+        self.create_subscription(Odometry, p["state_source"], self._on_state, SENSOR_SUB_QOS)
+
+    def _on_battery(self, msg: BatteryState) -> None:
+        self.v_batt = float(msg.voltage)
+
+    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        import math
+
+        if not msg.points:
+            return
+        pt = msg.points[0]
+        tr, v, a = pt.transforms[0], pt.velocities[0].linear, pt.accelerations[0].linear
+        yaw = 2.0 * math.atan2(tr.rotation.z, tr.rotation.w)
+        self.ref = self.Reference((tr.translation.x, tr.translation.y, tr.translation.z), (v.x, v.y, v.z),
+                                  (a.x, a.y, a.z), yaw)
+
+    def _on_state(self, msg: Odometry) -> None:
+        if self.ref is None or self.v_batt is None:
+            return   # not armed before a reference and a battery reading exist
+        t_ns = ns_from_stamp(msg.header.stamp)
+        if self.t_first_ns is None:
+            self.t_first_ns = t_ns
+            self.ctrl.reset(self.v_batt)
+        pp = msg.pose.pose
+        q = pp.orientation
+        w = msg.twist.twist.angular
+        thr = self.ctrl.step((t_ns - self.t_first_ns) * 1e-9, (pp.position.x, pp.position.y, pp.position.z),
+                             odometry_world_velocity(msg), (q.w, q.x, q.y, q.z), (w.x, w.y, w.z), self.ref,
+                             self.v_batt)
+        cmd = self._cmd
+        cmd.header.stamp = self.get_clock().now().to_msg()
+        cmd.effort = [float(u) for u in thr]
+        self.publish("motor_command", cmd)
+        if len(self.latency_ns) < 2_000_000:
+            self.latency_ns.append(ns_from_stamp(cmd.header.stamp) - t_ns)
+        self.samples += 1
+        if self.samples % self.n_status == 0:
+            sat = [u <= 0.0 or u >= 1.0 for u in cmd.effort]
+            self.publish("status", diagnostic(
+                "quad_controller", 1 if any(sat) else 0, "saturated" if any(sat) else "ok",
+                {"type": self.ctrl.type, "thrust_n": float(self.ctrl.thrust_n), "samples": self.samples},
+                cmd.header.stamp))
+
+    def stats(self) -> dict:
+        out = super().stats()
+        out["sensor_to_actuator"] = percentile_summary(self.latency_ns)
+        return out
+
+
+def main(args=None) -> None:
+    """Console-script entry point."""
+    sys.exit(run_node(QuadControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

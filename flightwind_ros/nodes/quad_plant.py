@@ -1,0 +1,251 @@
+"""quad_plant: the quadrotor rigid body, motors and battery, with the airframe's sensors.
+
+Wraps :class:`flightwind_ros.quad.plant.QuadrotorPlant` (RK4 at ``vehicle.plant.dt_s``,
+1 kHz by default) and :class:`flightwind_ros.quad.sensors.SensorSuite`. Every tick
+(``tick_rate_hz``, 250 Hz) integrates ``tick period / dt`` physics sub-steps with the
+last motor command and wind held (zero-order hold, as the batch runner) and samples
+each sensor at the sub-step where it is due, like the batch runner does; the sensor
+hardware lives here because the IMU model needs the plant's specific force at every
+physics step (a separate process would need a 1 kHz truth stream).
+The estimator that processes these measurements is the ``quad_sensors`` node.
+
+Publishes (``/quad``): imu, gps + gps/velocity (at delivery, stamped at the epoch of
+validity), baro, mag, odometry (truth), battery, rotor_state, status.
+Subscribes: motor_command (throttles), wind (world ENU m/s).
+"""
+from __future__ import annotations
+
+import sys
+
+from geometry_msgs.msg import Vector3Stamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import BatteryState, FluidPressure, Imu, JointState, MagneticField, NavSatFix, NavSatStatus
+
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, subtree
+from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
+
+from .msg_util import diagnostic, stamp_from_ns
+from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
+from .ros_params import merge_schemas
+
+ROTORS = ["rotor_0", "rotor_1", "rotor_2", "rotor_3"]
+
+NODE_SCHEMA = ParamSchema("quad_plant", [
+    Param("seed", 0, "seed of the sensor noise (one stream per sensor)", min=0),
+    Param("tick_rate_hz", 250.0, "node timer: physics sub-steps are integrated in batches at this rate", "Hz",
+          min=1.0, max=2000.0),
+    Param("odometry_rate_hz", 125.0, "truth odometry rate", "Hz", min=0.1, max=2000.0),
+    Param("battery_rate_hz", 125.0, "battery state rate (the controller's voltage compensation uses it)", "Hz",
+          min=0.1, max=2000.0),
+    Param("rotor_state_rate_hz", 50.0, "rotor speed / thrust rate", "Hz", min=0.1, max=2000.0),
+    Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
+    Param("initial.position_m", [0.0, 0.0, 0.0], "start position (ENU)", "m", length=3),
+    Param("initial.yaw_rad", 0.0, "start heading", "rad"),
+    Param("initial.on_ground", True, "start resting on the ground (else trimmed in hover at the position)"),
+    Param("wait_for_command", True, "hold the physics (time stands still) until the first motor command"),
+])
+SCHEMA = merge_schemas("quad_plant", {"": NODE_SCHEMA, "vehicle": VEHICLE_SCHEMA})
+
+
+def _every(rate_hz: float, tick_hz: float, key: str) -> int:
+    ratio = tick_hz / rate_hz
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ConfigError(key, rate_hz, f"must divide tick_rate_hz = {tick_hz} (integer number of ticks)")
+    return int(round(ratio))
+
+
+class QuadPlantNode(FlightwindNode):
+    """ROS wrapper of QuadrotorPlant + SensorSuite."""
+
+    NODE_NAME = "quad_plant"
+    NAMESPACE = "/quad"
+    SCHEMA = SCHEMA
+    PUBLICATIONS = {
+        "gps": ("sensor_msgs/msg/NavSatFix", "stream"),
+        "gps/velocity": ("geometry_msgs/msg/TwistStamped", "stream"),
+        "baro": ("sensor_msgs/msg/FluidPressure", "stream"),
+        "mag": ("sensor_msgs/msg/MagneticField", "stream"),
+        "imu": ("sensor_msgs/msg/Imu", "stream"),
+        "battery": ("sensor_msgs/msg/BatteryState", "stream"),
+        "odometry": ("nav_msgs/msg/Odometry", "stream"),
+        "rotor_state": ("sensor_msgs/msg/JointState", "stream"),
+        "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream"),
+    }
+
+    def setup(self) -> None:
+        from flightwind_ros.quad.plant import QuadrotorPlant
+        from flightwind_ros.quad.sensors import SensorSuite
+        from flightwind_ros.quad.vehicle import Vehicle
+
+        p = self.params
+        self.vehicle = veh = Vehicle.from_flat(subtree(p, "vehicle"))
+        self.dt_s = dt = veh.plant_dt_s
+        self.dt_ns = int(round(dt * 1e9))
+        tick = p["tick_rate_hz"]
+        ratio = 1.0 / (tick * dt)
+        if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
+            raise ConfigError("tick_rate_hz", tick, f"the tick period must be an integer multiple of "
+                                                    f"vehicle.plant.dt_s = {dt}")
+        self.n_sub = int(round(ratio))
+        self.n_odom = _every(p["odometry_rate_hz"], tick, "odometry_rate_hz")
+        self.n_batt = _every(p["battery_rate_hz"], tick, "battery_rate_hz")
+        self.n_rotor = _every(p["rotor_state_rate_hz"], tick, "rotor_state_rate_hz")
+        self.n_status = _every(p["status_rate_hz"], tick, "status_rate_hz")
+        self.plant = QuadrotorPlant(veh, dt, p["seed"])
+        self.sensors = SensorSuite(veh, p["seed"], dt)
+        self.plant.reset(p["initial.position_m"], p["initial.yaw_rad"], on_ground=p["initial.on_ground"])
+        self.throttle = [0.0, 0.0, 0.0, 0.0]
+        self.wind = (0.0, 0.0, 0.0)
+        self.ticks = 0
+        self.commanded = False
+        for t in self.PUBLICATIONS:
+            self.publisher(t)
+        self.create_subscription(JointState, "motor_command", self._on_command, COMMAND_QOS)
+        self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
+        self._imu = Imu()
+        self._imu.header.frame_id = "base_link"
+        self._imu.orientation_covariance[0] = -1.0
+
+    def start(self) -> None:
+        self.t0_ns = self.now_ns()
+        self._publish_state(self.t0_ns, force=True)
+        self.rate_timer("physics", self.params["tick_rate_hz"], self._tick)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_command(self, msg: JointState) -> None:
+        if len(msg.effort) == 4:
+            self.throttle = [float(u) for u in msg.effort]
+            self.commanded = True
+
+    def _on_wind(self, msg: Vector3Stamped) -> None:
+        v = msg.vector
+        self.wind = (v.x, v.y, v.z)
+
+    # ------------------------------------------------------------------ physics tick
+    def _tick(self) -> None:
+        now = self.now_ns()
+        if not self.commanded and self.params["wait_for_command"]:
+            # no controller yet: the vehicle's time stands still; keep offering the state to align on
+            self.t0_ns = now
+            self._publish_state(now, force=True)
+            return
+        period_ns = self.n_sub * self.dt_ns
+        due = (now - self.t0_ns) // period_ns - self.ticks   # catch up a missed tick in real time
+        for _ in range(max(1, int(due))):
+            self._one_tick(self.t0_ns + (self.ticks + 1) * period_ns)
+
+    def _one_tick(self, t_end_ns: int) -> None:
+        plant, sensors = self.plant, self.sensors
+        imu_samples = []
+        for j in range(self.n_sub):
+            plant.step(self.throttle, self.wind)
+            m = sensors.update(plant)
+            t_ns = t_end_ns - (self.n_sub - 1 - j) * self.dt_ns
+            for fix in m.gps:
+                self._publish_gps(fix, t_ns)
+            if m.baro_pressure_pa is not None:
+                msg = FluidPressure(fluid_pressure=float(m.baro_pressure_pa), variance=0.0)
+                msg.header.stamp = stamp_from_ns(t_ns)
+                msg.header.frame_id = "base_link"
+                self.publish("baro", msg)
+            if m.mag_t is not None:
+                msg = MagneticField()
+                msg.header.stamp = stamp_from_ns(t_ns)
+                msg.header.frame_id = "base_link"
+                mx, my, mz = m.mag_t.tolist()
+                msg.magnetic_field.x, msg.magnetic_field.y, msg.magnetic_field.z = mx, my, mz
+                self.publish("mag", msg)
+            if m.imu is not None:
+                imu_samples.append((t_ns, m.imu))
+        # IMU last: the estimator applies the other sensors of the same instant after its IMU update
+        for t_ns, s in imu_samples:
+            msg = self._imu
+            msg.header.stamp = stamp_from_ns(t_ns)
+            a = s.accel_m_s2.tolist()
+            g = s.gyro_rad_s.tolist()
+            msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = a
+            msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = g
+            self.publish("imu", msg)
+        self.ticks += 1
+        self._publish_state(t_end_ns)
+
+    def _publish_gps(self, fix, t_ns: int) -> None:
+        from geometry_msgs.msg import TwistStamped
+
+        t_meas_ns = self.t0_ns + int(round(fix.t_measured_s * 1e9))
+        msg = NavSatFix(latitude=float(fix.lat_deg), longitude=float(fix.lon_deg), altitude=float(fix.alt_m))
+        msg.header.stamp = stamp_from_ns(t_meas_ns)
+        msg.header.frame_id = "gps"
+        msg.status.status = NavSatStatus.STATUS_FIX
+        msg.status.service = NavSatStatus.SERVICE_GPS
+        P = self.vehicle.params
+        sh, sv = P["gps.horizontal_noise_m"], P["gps.vertical_noise_m"]
+        msg.position_covariance = [sh * sh, 0.0, 0.0, 0.0, sh * sh, 0.0, 0.0, 0.0, sv * sv]
+        msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+        self.publish("gps", msg)
+        vel = TwistStamped()
+        vel.header.stamp = msg.header.stamp
+        vel.header.frame_id = "map"
+        vx, vy, vz = (float(c) for c in fix.velocity_enu_m_s)
+        vel.twist.linear.x, vel.twist.linear.y, vel.twist.linear.z = vx, vy, vz
+        self.publish("gps/velocity", vel)
+
+    def _publish_state(self, t_ns: int, force: bool = False) -> None:
+        k = self.ticks
+        plant = self.plant
+        stamp = stamp_from_ns(t_ns)
+        if force or k % self.n_batt == 0:
+            out = plant._outputs()
+            v_batt, i_batt = out[0], out[1]
+            P = self.vehicle.params
+            b = BatteryState(voltage=float(v_batt), current=float(i_batt), charge=float(
+                plant.battery_soc * P["battery.capacity_ah"]), capacity=float(P["battery.capacity_ah"]),
+                design_capacity=float(P["battery.capacity_ah"]), percentage=float(plant.battery_soc),
+                present=True, power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO,
+                power_supply_status=BatteryState.POWER_SUPPLY_STATUS_DISCHARGING)
+            b.header.stamp = stamp
+            self.publish("battery", b)
+        if force or k % self.n_odom == 0:
+            s = plant.state_tuple
+            o = Odometry()
+            o.header.stamp = stamp
+            o.header.frame_id = "map"
+            o.child_frame_id = "base_link"
+            pp = o.pose.pose
+            pp.position.x, pp.position.y, pp.position.z = s[0], s[1], s[2]
+            qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+            pp.orientation.w, pp.orientation.x, pp.orientation.y, pp.orientation.z = qw, qx, qy, qz
+            # world velocity -> body FLU (R^T v), as REP 147 / nav_msgs/Odometry define the twist
+            vx, vy, vz = s[3], s[4], s[5]
+            r00 = 1 - 2 * (qy * qy + qz * qz); r01 = 2 * (qx * qy - qw * qz); r02 = 2 * (qx * qz + qw * qy)
+            r10 = 2 * (qx * qy + qw * qz); r11 = 1 - 2 * (qx * qx + qz * qz); r12 = 2 * (qy * qz - qw * qx)
+            r20 = 2 * (qx * qz - qw * qy); r21 = 2 * (qy * qz + qw * qx); r22 = 1 - 2 * (qx * qx + qy * qy)
+            tl = o.twist.twist.linear
+            tl.x = r00 * vx + r10 * vy + r20 * vz
+            tl.y = r01 * vx + r11 * vy + r21 * vz
+            tl.z = r02 * vx + r12 * vy + r22 * vz
+            ta = o.twist.twist.angular
+            ta.x, ta.y, ta.z = s[10], s[11], s[12]
+            self.publish("odometry", o)
+        if force or k % self.n_rotor == 0:
+            j = JointState()
+            j.header.stamp = stamp
+            j.name = ROTORS
+            j.velocity = [float(w) for w in plant.state_tuple[13:17]]
+            j.effort = [float(f) for f in plant.rotor_thrust_n()]
+            self.publish("rotor_state", j)
+        if k % self.n_status == 0 and not force:
+            sat = plant.motor_saturated.tolist()
+            self.publish("status", diagnostic(
+                "quad_plant", 0 if not any(sat) else 1, "saturated" if any(sat) else "ok",
+                {"t_sim_s": plant.t_s, "on_ground": plant.on_ground, "soc": plant.battery_soc,
+                 "saturated": ",".join(str(int(x)) for x in sat)}, stamp))
+
+
+def main(args=None) -> None:
+    """Console-script entry point."""
+    sys.exit(run_node(QuadPlantNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,113 @@
+"""trajectory: the quadrotor's reference — B-spline (or preset) sampled for the position loop.
+
+Wraps :func:`flightwind_ros.quad.trajectory.build_trajectory` (feasibility-checked or
+retimed). Publishes ``/quad/reference`` (one MultiDOFJointTrajectory point: position +
+yaw quaternion, velocity, acceleration; stamped at the sample time) at ``rate_hz``
+(the position-loop rate; sample times ``k * period`` exactly as the batch runner's
+table) and the whole planned ``/quad/path`` once (transient local).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from geometry_msgs.msg import Transform, Twist
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from flightwind_ros.core.params import Param, ParamSchema, subtree
+from flightwind_ros.quad.trajectory import TRAJECTORY_SCHEMA
+
+from .msg_util import stamp_from_ns
+from .node_base import FlightwindNode, run_node
+from .ros_params import merge_schemas
+
+NODE_SCHEMA = ParamSchema("trajectory", [
+    Param("rate_hz", 125.0, "reference rate (the controller's position-loop rate)", "Hz", min=0.1, max=2000.0),
+    Param("plant_dt_s", 0.001, "plant step: reference sample times are integer multiples of it", "s",
+          min=1e-6, max=0.1),
+    Param("path_dt_s", 0.05, "sample spacing of the published planned path", "s", min=0.001, max=10.0),
+    Param("path_duration_s", 0.0, "span of the published path (0 = the trajectory's own)", "s", min=0.0),
+])
+SCHEMA = merge_schemas("trajectory", {"": NODE_SCHEMA, "trajectory": TRAJECTORY_SCHEMA})
+
+
+def reference_point(t_from_start_s: float, p, v, a, yaw: float) -> MultiDOFJointTrajectoryPoint:
+    """One trajectory point (ENU, SI) with the yaw as a quaternion about z."""
+    pt = MultiDOFJointTrajectoryPoint()
+    tr = Transform()
+    tr.translation.x, tr.translation.y, tr.translation.z = float(p[0]), float(p[1]), float(p[2])
+    tr.rotation.w, tr.rotation.z = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    vel, acc = Twist(), Twist()
+    vel.linear.x, vel.linear.y, vel.linear.z = float(v[0]), float(v[1]), float(v[2])
+    acc.linear.x, acc.linear.y, acc.linear.z = float(a[0]), float(a[1]), float(a[2])
+    pt.transforms = [tr]
+    pt.velocities = [vel]
+    pt.accelerations = [acc]
+    ns = int(round(t_from_start_s * 1e9))
+    pt.time_from_start.sec, pt.time_from_start.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    return pt
+
+
+class TrajectoryNode(FlightwindNode):
+    """Publishes the reference sampled from the core trajectory."""
+
+    NODE_NAME = "trajectory"
+    NAMESPACE = "/quad"
+    SCHEMA = SCHEMA
+    PUBLICATIONS = {"reference": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "stream"),
+                    "path": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "latched")}
+
+    def setup(self) -> None:
+        from flightwind_ros.quad.trajectory import build_trajectory, limits_from_params
+
+        p = self.params
+        tp = subtree(p, "trajectory")
+        self.traj, self.time_scale = build_trajectory(tp, limits_from_params(tp))
+        dt = p["plant_dt_s"]
+        self.period_s = max(1, int(round(1.0 / (p["rate_hz"] * dt)))) * dt
+        self.k = 0
+        self.publisher("reference")
+        self.publisher("path")
+
+    def start(self) -> None:
+        self.t0_ns = self.now_ns()
+        span = self.params["path_duration_s"] or float(self.traj.duration_s)
+        tab = self.traj.tabulate(self.params["path_dt_s"], span)
+        path = MultiDOFJointTrajectory()
+        path.header.stamp = stamp_from_ns(self.t0_ns)
+        path.header.frame_id = "map"
+        path.joint_names = ["base_link"]
+        path.points = [reference_point(t, pp, v, a, y) for t, pp, v, a, y in zip(
+            tab.t_s.tolist(), tab.position_m.tolist(), tab.velocity_m_s.tolist(), tab.acceleration_m_s2.tolist(),
+            tab.yaw_rad.tolist())]
+        self.publish("path", path)
+        self._msg = MultiDOFJointTrajectory()
+        self._msg.header.frame_id = "map"
+        self._msg.joint_names = ["base_link"]
+        self._publish_sample()
+        self.rate_timer("reference", 1.0 / self.period_s, self._on_timer)
+
+    def _on_timer(self) -> None:
+        due = (self.now_ns() - self.t0_ns) // int(round(self.period_s * 1e9))
+        while self.k < due:   # catch up a missed tick in real time; exactly one under lockstep
+            self.k += 1
+            if self.k == due:
+                self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        t = self.period_s * self.k
+        s = self.traj.sample(t)
+        m = self._msg
+        m.header.stamp = stamp_from_ns(self.t0_ns + int(round(t * 1e9)))
+        m.points = [reference_point(t, s.position_m.tolist(), s.velocity_m_s.tolist(),
+                                    s.acceleration_m_s2.tolist(), float(s.yaw_rad))]
+        self.publish("reference", m)
+
+
+def main(args=None) -> None:
+    """Console-script entry point."""
+    sys.exit(run_node(TrajectoryNode, args))
+
+
+if __name__ == "__main__":
+    main()
