@@ -25,7 +25,10 @@ def test_default_f450_matches_spec():
     np.testing.assert_allclose(np.diag(v.inertia_kg_m2), [0.02, 0.02, 0.04])
     np.testing.assert_allclose(np.linalg.norm(v.rotor_positions_m[:, :2], axis=1), 0.225, rtol=1e-5)
     assert v.params["battery.cells"] == 4
-    assert v.ke_v_s_rad == pytest.approx(60 / (2 * math.pi * 920))
+    assert v.ke_v_s_rad == pytest.approx(60 / (2 * math.pi * 760))
+    # spec: thrust-to-weight about 2 at the nominal 4S voltage (3.7 V/cell)
+    t_w = 4 * v.max_thrust_per_rotor_n(4 * 3.7) / (v.total_mass_kg * 9.80665)
+    assert 2.0 <= t_w <= 2.2
 
 
 def test_x500_uses_px4_sitl_values():

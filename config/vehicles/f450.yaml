@@ -14,7 +14,7 @@
       spin: [1, 1, -1, -1]
       drag_coefficient_n_s_m_rad: 0.0
     prop:
-      # 8 x 4.5 in propeller (DJI's 4S recommendation for the 2212/920KV motor).
+      # 8 x 4.5 in propeller (a common F450 prop size on 4S).
       # Static coefficients C_T = 0.10, C_P = 0.04 (UIUC propeller data base, slow-flyer props of
       # this size): k1 = C_T rho D^4 / (2 pi)^2, kq = C_P rho D^5 / (2 pi)^3 at rho = 1.225.
       diameter_m: 0.2032
@@ -23,7 +23,7 @@
       kq_n_m_s2: 6.84e-8
       max_thrust_n: 10.0               # 1.02 kgf: static-thrust ceiling of an 8 in prop (stall cap)
     motor:
-      kv_rpm_per_v: 920.0              # DJI 2212/920KV (F450 kit motor): Ke = Kt = 60/(2 pi KV)
+      kv_rpm_per_v: 760.0              # 2212-class 4S winding chosen for T/W ~ 2 (docs); Ke = Kt = 60/(2 pi KV)
       resistance_ohm: 0.15             # winding ~0.1 ohm + ESC MOSFETs and wiring (assumption)
       rotor_inertia_kg_m2: 3.0e-5      # 8 in prop (~1.5e-5) + motor bell (~1.5e-5), estimate
       no_load_current_a: 0.5           # typical 22xx no-load current at 10 V
