@@ -87,14 +87,14 @@ KILLED_WRITER = textwrap.dedent("""
     w.add_topic("/quad/imu", "sensor_msgs/msg/Imu")
     i = 0
     while True:
-        w.write("/quad/imu", _imu_bytes(i), 1_000_000 * i + 1)
-        i += 1
         before = w.chunks_closed
         w.poll()
-        if w.chunks_closed != before or w.chunks_closed and i % 50 == 0 and False:
-            pass
         if w.chunks_closed != before:
-            print("flushed", i, flush=True)   # every message up to i is on disk
+            print("flushed", i, flush=True)   # every message before number i is on disk
+        w.write("/quad/imu", _imu_bytes(i), 1_000_000 * i + 1)
+        i += 1
+        if w.chunks_closed != before:
+            print("flushed", i - 1, flush=True)   # write() closed the chunk holding messages < i - 1
         time.sleep(0.001)
 """)
 
@@ -119,14 +119,18 @@ def test_sigkill_bag_readable_up_to_last_chunk(tmp_path):
     mcap = bag / "killed_0.mcap"
     assert not is_finalised(mcap) and not (bag / "metadata.yaml").exists()
     assert needs_repair(bag)
-    # mcap_ros2's stream reading gets the complete chunks of the unfinished file too
+    # the mcap stream reader gets every complete chunk of the unfinished file (what analysis falls back
+    # to); mcap_ros2's reader needs the summary and reads it only after the repair below
     from mcap.exceptions import McapError
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
     from mcap_ros2.reader import read_ros2_messages
 
     n_stream = 0
     try:
-        for _ in read_ros2_messages(str(mcap)):
-            n_stream += 1
+        with open(mcap, "rb") as fh:
+            for rec in StreamReader(fh).records:
+                n_stream += isinstance(rec, Message)
     except (McapError, EOFError, ValueError):
         pass
     assert n_stream >= flushed[-1]

@@ -153,8 +153,9 @@ def run_plan(plan_file: str) -> int:
                 raise ConfigError(f"nodes.{spec['name']}.executable", spec["executable"],
                                   "lockstep composes our nodes only (a foreign node such as the MAVLink bridge "
                                   "needs a real-time run)")
-            cli = ["--ros-args", "-r", f"__node:={spec['name']}", "--params-file", spec["params_file"],
-                   "-p", "start_type_description_service:=false"]
+            cli = ["--ros-args", "-r", f"__node:={spec['name']}", "-p", "start_type_description_service:=false"]
+            for f in spec["params_files"]:
+                cli += ["--params-file", f]
             try:
                 # no parameter services: nobody can reach them inside the loop, and every service is
                 # one more entity in each of the loop's wait sets

@@ -75,6 +75,7 @@ class _Proc:
         self.cmd = cmd
         self.tail: deque = deque(maxlen=log_tail)
         self.ready = threading.Event()
+        self.started = threading.Event()
         self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                   bufsize=1, start_new_session=True)
         self.echo = echo
@@ -85,8 +86,10 @@ class _Proc:
         for line in self.p.stdout:
             line = line.rstrip("\n")
             self.tail.append(line)
-            if "recording to" in line or "ready" in line:
+            if "recording to" in line:
                 self.ready.set()
+            if "flightwind node started" in line:
+                self.started.set()
             if self.echo:
                 sys.stderr.write(f"[{self.name}] {line}\n")
                 sys.stderr.flush()
@@ -139,6 +142,7 @@ def prepare(plan: GraphPlan, run_dir: Path, bag: Path | None, lockstep: bool) ->
             n.params["discover"] = not lockstep
         elif has_recorder and not lockstep:
             n.params["min_subscribers"] = 1
+            n.params["gate_node"] = next(m.name for m in plan.nodes if m.executable == "bag_recorder")
     info = plan.run_info()
     info["lockstep"] = lockstep
     info_path.write_text(json.dumps(info, indent=1, default=str), encoding="utf-8")
@@ -180,14 +184,26 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
     try:
         order = sorted(plan.nodes, key=lambda n: n.executable != "bag_recorder")
         for n in order:
-            cmd = node_command(n.executable) + ["--ros-args", "-r", f"__node:={n.name}",
-                                                "--params-file", paths["params"][n.name]]
+            cmd = node_command(n.executable) + ["--ros-args", "-r", f"__node:={n.name}"]
+            for f in paths["params"][n.name]:
+                cmd += ["--params-file", f]
             pr = _Proc(n.name, cmd, env, echo=echo_logs)
             procs.append(pr)
             if n.executable == "bag_recorder":
                 if not pr.ready.wait(start_timeout_s):
                     failed, reason = n.name, "did not report 'recording to' in time"
                     break
+        # the scenario's time starts when every node runs its timers (start-up gates open)
+        t_wait = time.monotonic() + start_timeout_s
+        while failed is None and time.monotonic() < t_wait and not all(
+                pr.started.is_set() for pr, n in zip(procs, order) if n.ours):
+            for pr in procs:
+                if pr.poll() is not None:
+                    failed = pr.name
+                    reason = f"{pr.name} exited at start-up ({_describe_exit(pr.poll())}); last log lines:\n  " + \
+                        "\n  ".join(list(pr.tail)[-8:])
+                    break
+            time.sleep(0.05)
         t_start = time.monotonic()
         while failed is None and time.monotonic() - t_start < plan.duration_s:
             for pr in procs:
@@ -216,7 +232,7 @@ def _run_lockstep(plan: GraphPlan, run_dir: Path, bag: Path | None, paths: dict,
     summary = run_dir / "lockstep_summary.json"
     plan_file.write_text(json.dumps({
         "duration_s": plan.duration_s, "summary_file": str(summary),
-        "nodes": [{"name": n.name, "executable": n.executable, "params_file": paths["params"][n.name]}
+        "nodes": [{"name": n.name, "executable": n.executable, "params_files": paths["params"][n.name]}
                   for n in plan.nodes]}, indent=1), encoding="utf-8")
     pr = _Proc("lockstep", [sys.executable, "-m", "flightwind_ros.graph.lockstep", str(plan_file)], env, echo=echo)
     try:

@@ -105,18 +105,22 @@ class GraphPlan:
                 return n
         raise KeyError(name)
 
-    def write_param_files(self, folder: str | os.PathLike) -> dict[str, str]:
-        """Write one ros__parameters file per node (floats stay floats); return name -> path."""
+    def write_param_files(self, folder: str | os.PathLike) -> dict[str, list[str]]:
+        """Write one ros__parameters file per node (floats stay floats); return name -> files in order.
+
+        A node with a user ``params_file`` gets that file first, then the runner's additions
+        (stats file, start-up gate) in a second file: ROS applies them in order.
+        """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         out = {}
         for n in self.nodes:
-            if n.params_file and not n.params:
-                out[n.name] = n.params_file
-                continue
-            path = folder / f"{n.name}.yaml"
-            write_ros_params(path, n.params, node="/**")
-            out[n.name] = str(path)
+            files = [n.params_file] if n.params_file else []
+            if n.params:
+                path = folder / f"{n.name}.yaml"
+                write_ros_params(path, n.params, node="/**")
+                files.append(str(path))
+            out[n.name] = files
         return out
 
     def run_info(self) -> dict:

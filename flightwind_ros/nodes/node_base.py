@@ -51,12 +51,17 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: logged once a node's timers run; the graph runner starts the scenario clock when every node said it
+STARTED_MARK = "flightwind node started"
+
 QOS_KINDS = {"stream": STREAM_PUB_QOS, "command": COMMAND_QOS, "latched": LATCHED_QOS}
 
 COMMON_SCHEMA = ParamSchema("node", [
     Param("stats_file", "", "write publish counts, timer lateness and CPU time here at exit ('' = off)"),
     Param("min_subscribers", 0, "start timers only once every publisher has this many subscribers",
           min=0, max=100),
+    Param("gate_node", "", "with min_subscribers: the subscriber node to wait for on every topic (e.g. the "
+          "recorder; '' = any subscribers)"),
     Param("start_timeout_s", 10.0, "longest wait for min_subscribers before starting anyway", "s",
           min=0.0, max=600.0),
 ])
@@ -201,7 +206,13 @@ class FlightwindNode(Node):
         return self.get_clock().now().to_msg()
 
     def _check_gate(self) -> None:
-        ok = all(p.get_subscription_count() >= self.params["min_subscribers"] for p in self.pubs.values())
+        need = self.params["min_subscribers"]
+        who = self.params["gate_node"]
+        if who:
+            ok = all(sum(i.node_name == who for i in self.get_subscriptions_info_by_topic(p.topic_name)) >= need
+                     for p in self.pubs.values())
+        else:
+            ok = all(p.get_subscription_count() >= need for p in self.pubs.values())
         if ok or time.monotonic() > self._gate_deadline:
             if not ok:
                 self.get_logger().warning(
@@ -214,6 +225,7 @@ class FlightwindNode(Node):
         if not self.started:
             self.started = True
             self.start()
+            self.get_logger().info(STARTED_MARK)
 
     def stats(self) -> dict:
         """Counts, lateness and CPU figures of this node so far."""

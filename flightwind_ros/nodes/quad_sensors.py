@@ -90,6 +90,7 @@ class QuadSensorsNode(FlightwindNode):
         self._p0, self._t0k = float(P["baro.ground_pressure_pa"]), float(P["baro.ground_temperature_k"])
         self._alt = pressure_altitude_m
         self.origin_ns = None
+        self.imu_seen = False
         self.pending: list[tuple[int, int, int, object]] = []   # (time ns, rank, seq, payload)
         self._seq = 0
         self._gps_pos: dict[int, NavSatFix] = {}
@@ -128,6 +129,9 @@ class QuadSensorsNode(FlightwindNode):
     # ------------------------------------------------------------------ callbacks
     def _on_odometry(self, msg: Odometry) -> None:
         if self.origin_ns is not None:
+            if not self.imu_seen:
+                # aligned but the plant waits for a first command: keep offering the aligned estimate
+                self._publish(ns_from_stamp(msg.header.stamp))
             return
         self.origin_ns = t_ns = ns_from_stamp(msg.header.stamp)
         pp = msg.pose.pose
@@ -165,6 +169,7 @@ class QuadSensorsNode(FlightwindNode):
     def _on_imu(self, msg: Imu) -> None:
         if self.origin_ns is None:
             return
+        self.imu_seen = True
         t_ns = ns_from_stamp(msg.header.stamp)
         pend = sorted(self.pending)
         before = [it for it in pend if it[0] < t_ns]

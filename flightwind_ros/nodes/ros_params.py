@@ -29,13 +29,10 @@ ROS_BUILTIN = {"use_sim_time", "start_type_description_service"}
 
 
 def params_file_from_args(args: Sequence[str] | None = None) -> str | None:
-    """The last ``--params-file`` given after ``--ros-args`` (for error messages)."""
+    """The ``--params-file`` files given after ``--ros-args`` (for error messages), comma-separated."""
     args = list(sys.argv if args is None else args)
-    found = None
-    for i, a in enumerate(args):
-        if a == "--params-file" and i + 1 < len(args):
-            found = args[i + 1]
-    return found
+    found = [args[i + 1] for i, a in enumerate(args) if a == "--params-file" and i + 1 < len(args)]
+    return ", ".join(found) if found else None
 
 
 def descriptor_for(p: Param) -> ParameterDescriptor:

@@ -32,7 +32,9 @@ NODE_SCHEMA = ParamSchema("wind_field", [
           min=1e-5, max=1.0),
     Param("turbine.scenario_file", "", "turbine core scenario the wind section comes from (resolved copy)"),
 ])
-SCHEMA = merge_schemas("wind_field", {"": NODE_SCHEMA, "quad": WIND_SCHEMA})
+from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA  # noqa: E402
+
+SCHEMA = merge_schemas("wind_field", {"": NODE_SCHEMA, "quad": WIND_SCHEMA, "turbine_doc": TURBINE_NODE_SCHEMA})
 
 
 class WindFieldNode(FlightwindNode):

@@ -5,8 +5,8 @@ Averaged converter: each converter is an ideal controllable voltage source whose
 amplitude is limited by the DC link, ``|v| <= m_max * V_dc / sqrt(3)`` peak phase
 (space-vector PWM linear range), applied with one control-sample computation delay
 and held for the sample (zero-order hold), as a digital controller sampling twice per
-2 kHz carrier period (4 kHz) does. The switched-PWM harmonic model of the seed is not
-implemented (see docs/turbine_grid.md).
+2 kHz carrier period (4 kHz) does. The switched-PWM model for harmonic studies is
+:mod:`flightwind_ros.turbine.pwm_converter` (offline, docs/turbine_harmonics.md).
 
 RSC current loop (complex-vector PI + decoupling, in the grid-synchronous frame):
 ``v_r* = Kp e + Ki integral(e) + j (w_s - w_r) psi_r`` with ``psi_r = Lm i_s + Lr i_r`` from the

@@ -13,7 +13,8 @@ settle, records the stator, rotor and grid phase currents and computes, for each
 * ``td`` -- **total distortion**: every line of the window except DC and the fundamental, up to the
   Nyquist frequency of the step, over the fundamental (harmonics + interharmonics + sidebands: the
   PWM ripple). For the rotor current (fundamental = slip frequency, a few Hz) only ``td`` is
-  meaningful: order 50 is below the carrier.
+  meaningful: order 50 is below the carrier. ``distortion_pu`` is the same RMS-sum in pu of the rated
+  (peak) current, i.e. a total demand distortion (IEEE 519 style) that does not grow at light load.
 
 Frames: stator and grid currents are phase currents in the stator (50 Hz); rotor currents are the
 rotor-winding phase currents (slip frequency ``|s| f_s``). Signs: stator and grid currents in
@@ -107,20 +108,26 @@ def current_metrics(t_s, x, f1_hz: float, n_cycles: int) -> dict:
             "fundamental_pu": float(a[k1]), "thd_h50": float(hs["thd"]), "h50_max_order": int(hs["max_order"]),
             "thdg_h50": float(np.sqrt(np.sum(groups[1:] ** 2)) / groups[0]) if groups.size > 1 else float("nan"),
             "td": float(np.sqrt(np.sum(rest ** 2)) / a[k1]), "td_band_hz": float(f[-1]),
+            "distortion_pu": float(np.sqrt(np.sum(rest ** 2))),
             "_f": f, "_a": a}
 
 
-def sideband_peaks(t_s, x, f_lo_hz: float, f_hi_hz: float, n_peaks: int = 4) -> list[dict]:
-    """The ``n_peaks`` largest spectral lines of ``x`` in [f_lo, f_hi]: Hann window over the whole record,
-    each local maximum refined by :func:`flightwind_ros.analysis.spectra.dominant_peak` on its three bins."""
-    from scipy.signal import find_peaks
-
+def hann_spectrum(t_s, x) -> tuple[np.ndarray, np.ndarray]:
+    """(f Hz, peak amplitude) of ``x`` over its whole record with a Hann window (amplitude-corrected, mean
+    removed): the view for lines that are not multiples of the window's fundamental (less leakage)."""
     x = np.asarray(x, float)
     dt = float(t_s[1] - t_s[0])
     w = np.hanning(x.size)
-    spec = np.fft.rfft((x - x.mean()) * w)
-    amp = 2.0 * np.abs(spec) / w.sum()
-    f = np.fft.rfftfreq(x.size, dt)
+    amp = 2.0 * np.abs(np.fft.rfft((x - x.mean()) * w)) / w.sum()
+    return np.fft.rfftfreq(x.size, dt), amp
+
+
+def sideband_peaks(t_s, x, f_lo_hz: float, f_hi_hz: float, n_peaks: int = 4) -> list[dict]:
+    """The ``n_peaks`` largest spectral lines of ``x`` in [f_lo, f_hi] (:func:`hann_spectrum`), each local
+    maximum refined by :func:`flightwind_ros.analysis.spectra.dominant_peak` on its three bins."""
+    from scipy.signal import find_peaks
+
+    f, amp = hann_spectrum(t_s, x)
     band = np.flatnonzero((f >= f_lo_hz) & (f <= f_hi_hz))
     if band.size < 3:
         return []
@@ -135,7 +142,7 @@ def sideband_peaks(t_s, x, f_lo_hz: float, f_hi_hz: float, n_peaks: int = 4) -> 
 
 
 def expected_lines(carrier_hz: float, slip: float, f_s_hz: float, frame: str, gsc_switched: bool = True,
-                   m_max: int = 2, n_max: int = 5) -> list[dict]:
+                   m_max: int = 2, n_max: int = 8) -> list[dict]:
     """Analytic PWM lines of both converters seen in ``frame`` ('stator' or 'rotor')."""
     f_re = (1.0 - slip) * f_s_hz                   # rotor electrical frequency seen from the stator
     rsc_shift, gsc_shift = (f_re, 0.0) if frame == "stator" else (0.0, -f_re)
@@ -145,17 +152,23 @@ def expected_lines(carrier_hz: float, slip: float, f_s_hz: float, frame: str, gs
     return lines
 
 
-def match_lines(peaks: list[dict], lines: list[dict], coincide_hz: float = 0.5) -> list[dict]:
+def match_lines(peaks: list[dict], lines: list[dict], resolution_hz: float, coincide_hz: float = 0.5) -> list[dict]:
     """Each measured peak with its nearest analytic line (``m``, ``n``, ``source``, ``f_analytic_hz``, error).
+
     Lines of both converters within ``coincide_hz`` of each other are reported together (``source`` 'rsc+gsc':
-    e.g. the RSC's 2 f_c +- f_r lines land on the GSC's 2 f_c +- f_s in the stator frame)."""
+    e.g. the RSC's 2 f_c +- f_r lines land on the GSC's 2 f_c +- f_s in the stator frame). ``resolved`` is False
+    when another distinct, strong (|n| <= 4) analytic line lies within 3 bins of the match (the Hann main lobe
+    is 4 bins wide): the peak position is then biased by its neighbour -- a longer window (--cycles) separates
+    them."""
     out = []
     for pk in peaks:
         best = min(lines, key=lambda d: abs(d["f_hz"] - pk["f_hz"]))
         same = [d for d in lines if abs(d["f_hz"] - best["f_hz"]) <= coincide_hz]
         sources = "+".join(sorted({d["source"] for d in same}, key=["rsc", "gsc"].index))
+        near = [d for d in lines
+                if abs(d["n"]) <= 4 and coincide_hz < abs(d["f_hz"] - best["f_hz"]) < 3 * resolution_hz]
         out.append({**pk, "f_analytic_hz": best["f_hz"], "error_hz": pk["f_hz"] - best["f_hz"],
-                    "m": best["m"], "n": best["n"], "source": sources})
+                    "m": best["m"], "n": best["n"], "source": sources, "resolved": not near})
     return out
 
 
@@ -208,11 +221,12 @@ def run_study(config=None, slip: float | None = None, torque_nm: float | None = 
         groups = {}
         for mgrp in (1, 2):
             peaks = sideband_peaks(t, ph[0], (mgrp - 0.5) * fc, (mgrp + 0.5) * fc)
-            groups[f"m{mgrp}"] = match_lines(peaks, lines)
+            groups[f"m{mgrp}"] = match_lines(peaks, lines, 1.0 / record_s)
         m["sidebands"] = groups
-        errs = [abs(pk["error_hz"]) for g in groups.values() for pk in g]
+        errs = [abs(pk["error_hz"]) for g in groups.values() for pk in g if pk["resolved"]]
         m["sideband_resolution_hz"] = 1.0 / record_s
         m["sideband_max_error_hz"] = max(errs) if errs else float("nan")
+        m["sidebands_unresolved"] = sum(not pk["resolved"] for g in groups.values() for pk in g)
         m["_lines"] = lines
         currents[name] = m
     torque_sw = -float(np.mean(r["torque_pu"])) * p.t_base_nm
@@ -257,17 +271,17 @@ def write_csv(path, result: dict) -> None:
 
 
 def plot_spectra(path, result: dict, f_max_hz: float | None = None) -> None:
-    """PNG: amplitude spectra (% of fundamental, log scale) of the stator, rotor and grid phase-a currents,
-    analytic PWM line positions marked."""
+    """PNG: amplitude spectra (% of fundamental, log scale; Hann window over the record) of the stator,
+    rotor and grid phase-a currents, with the analytic PWM line positions (|n| <= 2) marked."""
     from flightwind_ros.analysis import plots
 
     s = result["_series"]
     fc = result["pwm"]["carrier_hz"]
     f_max = f_max_hz or 2.6 * fc
-    fig, axes = plots.figure(3, 1, height_in=7.0, sharex=True)
+    fig, axes = plots.figure(3, 1, height_in=7.4, sharex=True)
     for ax, name in zip(axes, ("stator", "rotor", "grid")):
         m = s["metrics"][name]
-        f, a = m["_f"], m["_a"]
+        f, a = hann_spectrum(s["t_s"], s["phase"][name][0])
         sel = f <= f_max
         rel = 100.0 * a[sel] / m["fundamental_pu"]
         ax.semilogy(f[sel], np.maximum(rel, 1e-4), lw=0.7, color="C0", label=f"{name} current, phase a")
@@ -276,17 +290,18 @@ def plot_spectra(path, result: dict, f_max_hz: float | None = None) -> None:
                 ax.axvline(ln["f_hz"], color="C3" if ln["source"] == "rsc" else "C2", lw=0.5, ls=":", alpha=0.8)
         ax.set_ylim(1e-3, 200)
         ax.set_ylabel("amplitude [% of fund.]")
-        ax.set_title(f"{name} current: fundamental {m['f1_hz']:.2f} Hz, {m['fundamental_pu']:.3f} pu peak; "
-                     f"THD(2-50) {100 * m['thd_h50']:.2f} %, THDG {100 * m['thdg_h50']:.2f} %, "
+        ax.set_title(f"{name}: fundamental {m['f1_hz']:.2f} Hz, {m['fundamental_pu']:.3f} pu peak\n"
+                     f"THD(2-50) {100 * m['thd_h50']:.2f} %, THDG(2-50) {100 * m['thdg_h50']:.2f} %, "
                      f"total distortion {100 * m['td']:.2f} %", fontsize=8)
-        ax.plot([], [], color="C3", ls=":", label="analytic RSC lines m f_c + n f_0 (|n| <= 2)")
+        ax.plot([], [], color="C3", ls=":", label="analytic RSC lines m f_c + n f_0, |n| <= 2")
         if result["pwm"]["gsc"] == "switched":
             ax.plot([], [], color="C2", ls=":", label="analytic GSC lines")
         ax.legend(loc="upper right")
     axes[-1].set_xlabel("frequency [Hz]")
     op = result["operating_point"]
-    fig.suptitle(f"DFIG switched-PWM harmonic study: {fc:g} Hz carrier, slip {op['slip']:.4f}, "
-                 f"{op['torque_ref_nm'] / 1e3:.1f} kN m", fontsize=9)
+    fig.suptitle(f"DFIG switched PWM: {fc:g} Hz carrier, slip {op['slip']:.4f}, "
+                 f"{op['torque_ref_nm'] / 1e3:.1f} kN m (Hann window, {result['window']['record_s'] * 1e3:.0f} ms)",
+                 fontsize=9)
     plots.save(fig, path)
 
 

@@ -48,13 +48,13 @@ def register(sub, groups) -> None:
 def _overrides(args) -> dict:
     ov = {}
     if args.step_us is not None:
-        ov["pwm.step_s"] = args.step_us * 1e-6
+        ov["pwm.step_s"] = args.step_us / 1e6
     if args.modulation:
         ov["pwm.modulation"] = args.modulation
     if args.sampling:
         ov["pwm.sampling"] = args.sampling
     if args.dead_time_us is not None:
-        ov["pwm.dead_time_s"] = args.dead_time_us * 1e-6
+        ov["pwm.dead_time_s"] = args.dead_time_us / 1e6
     if args.gsc:
         ov["pwm.gsc"] = args.gsc
     return ov
@@ -63,20 +63,21 @@ def _overrides(args) -> dict:
 def _text(r: dict) -> str:
     op, pw, w = r["operating_point"], r["pwm"], r["window"]
     lines = [f"DFIG switched-PWM harmonic study ({r['config']})",
-             f"operating point: {op['gen_speed_rpm']:.1f} rpm, slip {op['slip']:+.4f}, torque {op['torque_ref_nm']:.0f} N m, "
-             f"rotor frequency {op['rotor_frequency_hz']:.3f} Hz",
+             f"operating point: {op['gen_speed_rpm']:.1f} rpm, slip {op['slip']:+.4f}, "
+             f"torque {op['torque_ref_nm']:.0f} N m, rotor frequency {op['rotor_frequency_hz']:.3f} Hz",
              f"PWM: {pw['modulation']} {pw['sampling']}-sampled, carrier {pw['carrier_hz']:g} Hz, controller "
-             f"{pw['controller_rate_hz']:g} Hz, step {pw['step_s'] * 1e6:.3g} us ({pw['steps_per_carrier']} per carrier), "
-             f"dead time {pw['dead_time_s'] * 1e6:.3g} us, RSC {pw['rsc']}, GSC {pw['gsc']}, V_dc {pw['v_dc_v']:.0f} V",
+             f"{pw['controller_rate_hz']:g} Hz, step {pw['step_s'] * 1e6:.3g} us ({pw['steps_per_carrier']} per "
+             f"carrier), dead time {pw['dead_time_s'] * 1e6:.3g} us, RSC {pw['rsc']}, GSC {pw['gsc']}, "
+             f"V_dc {pw['v_dc_v']:.0f} V",
              f"window: {w['record_s'] * 1e3:.0f} ms after {w['settle_s'] * 1e3:.0f} ms settling "
              f"({w['stator_cycles']} stator cycles, {w['rotor_cycles']} rotor cycles)", "",
              f"{'current':8} {'f1 Hz':>7} {'I1 pu':>7} {'averaged':>8} {'diff %':>7} {'THD2-50 %':>9} {'THDG %':>7} "
-             f"{'total %':>7}"]
+             f"{'total %':>7} {'TDD %':>6}"]
     for name in ("stator", "rotor", "grid"):
         c = r["currents"][name]
         lines.append(f"{name:8} {c['f1_hz']:7.3f} {c['fundamental_pu']:7.4f} {c['fundamental_averaged_pu']:8.4f} "
                      f"{100 * c['fundamental_error']:7.3f} {100 * c['thd_h50']:9.3f} {100 * c['thdg_h50']:7.3f} "
-                     f"{100 * c['td']:7.3f}")
+                     f"{100 * c['td']:7.3f} {100 * c['distortion_pu']:6.3f}")
     t = r["torque"]
     lines.append(f"torque: mean {t['mean_switched_nm']:.0f} N m, averaged model {t['averaged_nm']:.0f} N m "
                  f"({100 * t['error']:+.3f} %), ripple {t['ripple_pp_nm']:.0f} N m peak-peak")
@@ -86,11 +87,15 @@ def _text(r: dict) -> str:
     for name in ("stator", "rotor", "grid"):
         c = r["currents"][name]
         for g, peaks in c["sidebands"].items():
-            txt = ", ".join(f"{pk['f_hz']:.2f} ({pk['source']} m={pk['m']} n={pk['n']:+d}: {pk['f_analytic_hz']:.2f}, "
-                            f"{100 * pk['amplitude_pu'] / c['fundamental_pu']:.2f} %)" for pk in peaks)
+            txt = ", ".join(f"{pk['f_hz']:.2f} ({pk['source']} m={pk['m']} n={pk['n']:+d}: "
+                            f"{pk['f_analytic_hz']:.2f}, {100 * pk['amplitude_pu'] / c['fundamental_pu']:.2f} %"
+                            f"{'' if pk['resolved'] else ', unresolved'})" for pk in peaks)
             lines.append(f"  {name:7} {g}: {txt}")
-    lines.append(f"largest sideband position error {max(r['currents'][n]['sideband_max_error_hz'] for n in r['currents']):.3f} Hz "
-                 f"(window resolution {r['currents']['stator']['sideband_resolution_hz']:.2f} Hz)")
+    err = max(c["sideband_max_error_hz"] for c in r["currents"].values())
+    unres = sum(c["sidebands_unresolved"] for c in r["currents"].values())
+    lines.append(f"largest sideband position error {err:.3f} Hz over the resolved lines "
+                 f"(window resolution {r['currents']['stator']['sideband_resolution_hz']:.2f} Hz; {unres} peaks "
+                 "with a strong analytic neighbour within 3 bins marked unresolved: raise --cycles to separate them)")
     lines.append(f"run time {r['run_time_s']:.2f} s; files in {r['out']}")
     return "\n".join(lines)
 
@@ -99,11 +104,15 @@ def _harmonics(args) -> int:
     from flightwind_ros.cli import emit
     from flightwind_ros.turbine import harmonics
 
+    tty = sys.stderr.isatty()
+
     def progress(frac):
-        sys.stderr.write(f"\r[flightwind.harmonics] switched model {100 * frac:5.1f} %")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if tty:
+            end = "\n" if frac >= 1 else ""
+            sys.stderr.write(f"\r[flightwind.harmonics] switched model {100 * frac:5.1f} %{end}")
+            sys.stderr.flush()
+        elif round(10 * frac) % 5 == 0:
+            log.info("switched model %.0f %%", 100 * frac)
 
     log.info("running the switched model")
     r = harmonics.run_study(args.config, slip=args.slip, torque_nm=args.torque, carrier_hz=args.carrier_hz,

@@ -248,12 +248,13 @@ def leg_references(v_volts, v_dc: float) -> np.ndarray:
     return (2.0 / v_dc) * np.real(v[None, ...] * _PHASORS.reshape((3,) + (1,) * v.ndim))
 
 
-def modulate_open_loop(reference, v_dc: float, duration_s: float, settings: PWMSettings):
-    """Modulate a given phase-voltage space vector ``reference(t) -> complex V`` (open loop, no load).
+def modulate_open_loop(reference, v_dc: float, duration_s: float, settings: PWMSettings, current=None):
+    """Modulate a given phase-voltage space vector ``reference(t) -> complex V`` (open loop).
 
     Regular sampling holds ``reference`` at each interval's middle (delay-compensated sample);
-    natural sampling evaluates it at every step boundary. Returns ``(t_start_s, fractions (3, n))``
-    with one column per step starting at ``t_start_s``.
+    natural sampling evaluates it at every step boundary. ``current(t) -> complex`` (optional) is the
+    output-current space vector whose phase signs, at each interval start, steer the dead time.
+    Returns ``(t_start_s, fractions (3, n))`` with one column per step starting at ``t_start_s``.
     """
     mod = CarrierModulator(settings.steps, settings.updates_per_carrier, settings.modulation, settings.dead_steps)
     ts, h, n = settings.interval_s, settings.step_s, settings.steps
@@ -265,7 +266,8 @@ def modulate_open_loop(reference, v_dc: float, duration_s: float, settings: PWMS
             m = leg_references(reference(t0 + 0.5 * ts), v_dc)
         else:
             m = leg_references(reference(t0 + h * np.arange(n + 1)), v_dc)
-        cols.append(mod.fractions(m, k))
+        i_leg = leg_references(current(t0), 2.0) if current is not None else None
+        cols.append(mod.fractions(m, k, i_leg))
     fr = np.concatenate(cols, axis=1)
     return h * np.arange(fr.shape[1]), fr
 
@@ -354,14 +356,24 @@ class SwitchedGridInterface:
             values.update(overrides)
         pwm_vals = {k: val for k, val in values.items() if k.startswith("pwm.")}
         gi_vals = {k: val for k, val in values.items() if not k.startswith("pwm.")}
-        settings = PWMSettings.from_values(pwm_vals, source=str(path))
+        src = str(path) if not overrides else f"{path} (with overrides)"
+        settings = PWMSettings.from_values(pwm_vals, source=src)
+        f_grid = float(gi_vals.get("dfig.frequency_hz", 50.0))
+        if settings.carrier_hz < MIN_CARRIER_RATIO * f_grid:
+            raise ConfigError("pwm.carrier_hz", settings.carrier_hz,
+                              f"must be >= {MIN_CARRIER_RATIO:g} x the {f_grid:g} Hz fundamental "
+                              f"({MIN_CARRIER_RATIO * f_grid:g} Hz) for a carrier-PWM harmonic study", src)
         rate = settings.carrier_hz * settings.updates_per_carrier
         old = gi_vals.get("rsc.sample_rate_hz")
         if old is not None and abs(float(old) - rate) > 1e-9 * rate:
             log.info("controller rate set to %g Hz (%d x %g Hz carrier) instead of rsc.sample_rate_hz = %g Hz",
                      rate, settings.updates_per_carrier, settings.carrier_hz, float(old))
+        td = float(pwm_vals.get("pwm.dead_time_s", 0.0))
+        if td > 0 and abs(settings.dead_time_s - td) > 0.01 * td:
+            log.info("dead time %.3g us rounded to %d steps of %.3g us = %.3g us", td * 1e6, settings.dead_steps,
+                     settings.step_s * 1e6, settings.dead_time_s * 1e6)
         gi_vals["rsc.sample_rate_hz"] = rate
-        gi = GridInterface({**gi_vals, "sim.log_events": False}, source=str(path))
+        gi = GridInterface({**gi_vals, "sim.log_events": False}, source=src)
         return cls(gi, settings), gi
 
     # ------------------------------------------------------------------ run

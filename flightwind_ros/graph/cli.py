@@ -1,0 +1,113 @@
+"""``flightwind run`` (the ROS graph of a scenario, recorded to a bag) and ``flightwind demo``."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import time
+from pathlib import Path
+
+log = logging.getLogger("flightwind.run")
+
+
+def _summary(res, plan) -> dict:
+    from flightwind_ros.bag.reader import topic_summary
+
+    out = {"ok": res.ok, "scenario": plan.name, "scenario_file": plan.path, "lockstep": res.lockstep,
+           "duration_s": plan.duration_s, "wall_s": res.wall_s, "run_dir": str(res.run_dir),
+           "bag": str(res.bag) if res.bag else None, "failed_node": res.failed_node, "reason": res.reason}
+    if res.summary:
+        out["real_time_factor"] = res.summary.get("real_time_factor")
+    if res.bag and Path(res.bag).exists():
+        out["topics"] = {t: v["count"] for t, v in sorted(topic_summary(res.bag).items())}
+    out["nodes"] = {n: {"cpu_s": s.get("cpu_s"), "published": s.get("published")} for n, s in res.stats.items()}
+    return out
+
+
+def _text(s: dict) -> str:
+    lines = [f"run {s['scenario']} ({'lockstep' if s['lockstep'] else 'real time'}, {s['duration_s']:.1f} s "
+             f"simulated, {s['wall_s']:.1f} s wall): {'ok' if s['ok'] else 'FAILED'}"]
+    if s.get("real_time_factor"):
+        lines.append(f"  {s['real_time_factor']:.2f}x real time")
+    if not s["ok"]:
+        lines.append(f"  {s['failed_node']}: {s['reason']}")
+    if s.get("bag"):
+        lines.append(f"  bag: {s['bag']}")
+        for t, n in (s.get("topics") or {}).items():
+            lines.append(f"    {t:32s} {n:8d}")
+    return "\n".join(lines)
+
+
+def run_scenario(scenario: str, duration_s: float | None, bag: str | None, lockstep: bool,
+                 out: str | None = None, echo_logs: bool = True):
+    """Load, run and summarise a graph scenario; returns (summary dict, RunResult)."""
+    from .runner import run_graph
+    from .scenario import load_graph_scenario
+
+    plan = load_graph_scenario(scenario, duration_s)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(out) if out else Path("runs") / f"{plan.name}-{stamp}"
+    res = run_graph(plan, run_dir, bag, lockstep=lockstep, echo_logs=echo_logs)
+    return _summary(res, plan), res
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from flightwind_ros.cli import emit
+
+    summ, res = run_scenario(args.scenario, args.duration, args.bag, args.lockstep, args.out,
+                             echo_logs=not args.quiet)
+    emit(args, summ, _text)
+    return 0 if res.ok else 1
+
+
+def _report_function():
+    """The analysis package's report function, if it has one (``analyze_bag(bag, out)``)."""
+    try:
+        mod = importlib.import_module("flightwind_ros.analysis.cli")
+    except ModuleNotFoundError:
+        return None
+    for name in ("analyze_bag", "report_bag", "make_report"):
+        fn = getattr(mod, name, None)
+        if callable(fn):
+            return fn
+    return None
+
+
+def demo(args: argparse.Namespace) -> int:
+    """The main job: default scenario (both systems) recorded to a bag under ``args.out``, then its report."""
+    from flightwind_ros.cli import emit
+
+    out = Path(args.out)
+    lockstep = not getattr(args, "realtime", False)
+    summ, res = run_scenario("default.yaml", args.duration, str(out / "bag"), lockstep, str(out / "run"),
+                             echo_logs=False)
+    fn = _report_function()
+    if res.ok and fn is not None:
+        try:
+            summ["report"] = fn(str(res.bag), str(out / "report"))
+        except TypeError:
+            summ["report"] = fn(str(res.bag))
+    elif fn is None:
+        summ["report"] = None
+        log.info("no analysis report function yet (flightwind_ros.analysis.cli.analyze_bag)")
+    emit(args, summ, lambda s: _text(s) + (f"\n  report: {s['report']}" if s.get("report") else ""))
+    return 0 if res.ok else 1
+
+
+def register(sub, groups) -> None:
+    """Add ``flightwind run``."""
+    from flightwind_ros.cli import add_json_flag
+
+    p = sub.add_parser("run", help="run a scenario as a ROS 2 node graph, recorded to a rosbag2 bag",
+                       description="Start every node of a graph scenario as its own process (real time) or "
+                                   "composed in one lockstep process (--lockstep, simulated /clock), record "
+                                   "the run to a rosbag2 MCAP bag, stop everything at the end.")
+    p.add_argument("scenario", help="graph scenario file (config/scenarios/graph_quad.yaml, default.yaml, ...)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--bag", default=None, help="bag folder to create (default: <run folder>/bag)")
+    p.add_argument("--out", default=None, help="run folder for parameter files, logs, stats (default: runs/<name>-<time>)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="simulated time: advance only when every node has finished the instant (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="do not echo the nodes' logs")
+    add_json_flag(p)
+    p.set_defaults(func=cmd_run)

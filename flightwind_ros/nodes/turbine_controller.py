@@ -1,0 +1,92 @@
+"""turbine_controller: generator-torque law (k·ω² / MPPT table) and gain-scheduled collective pitch PI.
+
+Wraps the core :class:`~flightwind_ros.turbine.controller.TurbineController` (NREL baseline
+order: speed filter, torque law, pitch PI with gain scheduling and rate limit), initialised at
+the scenario's operating point. One sample per ``/turbine/shaft`` message (the sampled
+generator speed), with the latest measured pitch and hub wind (the anemometer, used by the MPPT
+table mode). Publishes ``pitch_command`` (JointState blade_1..3, ``position`` rad) and
+``generator_command`` (JointState generator, ``effort`` N·m HSS), both reliable, and ``status``.
+LVRT reactive support is decided inside the grid interface (its converter controller).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from geometry_msgs.msg import Vector3Stamped
+from sensor_msgs.msg import JointState
+
+from flightwind_ros.core.params import Param, ParamSchema
+from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA, build_simulation
+
+from .msg_util import diagnostic
+from .node_base import SENSOR_SUB_QOS, FlightwindNode, run_node
+from .ros_params import merge_schemas
+
+NODE_SCHEMA = ParamSchema("turbine_controller", [
+    Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
+])
+SCHEMA = merge_schemas("turbine_controller", [NODE_SCHEMA, TURBINE_NODE_SCHEMA])
+BLADES = ["blade_1", "blade_2", "blade_3"]
+
+
+class TurbineControllerNode(FlightwindNode):
+    """ROS wrapper of TurbineController."""
+
+    NODE_NAME = "turbine_controller"
+    NAMESPACE = "/turbine"
+    SCHEMA = SCHEMA
+    PUBLICATIONS = {"pitch_command": ("sensor_msgs/msg/JointState", "command"),
+                    "generator_command": ("sensor_msgs/msg/JointState", "command"),
+                    "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream")}
+
+    def setup(self) -> None:
+        p = self.params
+        sim = build_simulation(p["turbine.scenario_yaml"], p["turbine.duration_s"])
+        self.ctrl = sim.controller
+        self.wind = sim.wind.speed(0.0)
+        self.pitch = sim.actuator.mean_pitch_rad
+        self.n_status = max(1, int(round(1.0 / (sim.dt_s * p["status_rate_hz"]))))
+        self.samples = 0
+        for t in self.PUBLICATIONS:
+            self.publisher(t)
+        # wind and pitch before the trigger (shaft): served first within an instant under lockstep
+        self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
+        self.create_subscription(JointState, "blade_pitch", self._on_pitch, SENSOR_SUB_QOS)
+        self.create_subscription(JointState, "shaft", self._on_shaft, SENSOR_SUB_QOS)
+
+    def _on_wind(self, msg: Vector3Stamped) -> None:
+        self.wind = msg.vector.x
+
+    def _on_pitch(self, msg: JointState) -> None:
+        if msg.position:
+            self.pitch = sum(msg.position) / len(msg.position)
+
+    def _on_shaft(self, msg: JointState) -> None:
+        w_g = msg.velocity[list(msg.name).index("generator")]
+        out = self.ctrl.step(w_g, self.pitch, self.wind)
+        stamp = msg.header.stamp if self.get_clock().ros_time_is_active else self.stamp()
+        pc = JointState()
+        pc.header.stamp = stamp
+        pc.name = BLADES
+        pc.position = [float(out.pitch_command_rad)] * 3
+        self.publish("pitch_command", pc)
+        gc = JointState()
+        gc.header.stamp = stamp
+        gc.name = ["generator"]
+        gc.effort = [float(out.torque_command_nm)]
+        self.publish("generator_command", gc)
+        self.samples += 1
+        if self.samples % self.n_status == 0:
+            self.publish("status", diagnostic("turbine_controller", 0, f"region {out.region:g}", {
+                "region": float(out.region), "torque_command_nm": float(out.torque_command_nm),
+                "pitch_command_deg": math.degrees(out.pitch_command_rad)}, stamp))
+
+
+def main(args=None) -> None:
+    """Console-script entry point."""
+    sys.exit(run_node(TurbineControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

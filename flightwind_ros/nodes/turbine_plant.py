@@ -1,0 +1,148 @@
+"""turbine_plant: rotor aerodynamics, flexible drivetrain, tower fore-aft mode and pitch actuators.
+
+Wraps the turbine core's rotor model (BEM table or unsteady), :class:`TwoMassDrivetrain`,
+:class:`TowerForeAft` and :class:`PitchActuator`, initialised at the scenario's steady
+operating point (:func:`flightwind_ros.graph.turbine_resolve.build_simulation`). Every tick
+(the controller step ``controller.dt_s``, 100 Hz) it computes the aerodynamic torque and
+thrust from the state at the start of the step, the latest hub wind and the mean blade pitch,
+then advances drivetrain, tower and actuators over the step with the latest pitch command and
+the generator's electromagnetic torque held (the batch runner's step, in the same order).
+
+Publishes ``/turbine/shaft``, ``blade_pitch``, ``rotor_loads``, ``tower_loads``, ``status``;
+subscribes ``wind``, ``pitch_command`` and ``/grid/measurements`` (``torque_em_nm``).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from sensor_msgs.msg import JointState
+
+from flightwind_ros.core.params import Param, ParamSchema
+from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA, build_simulation
+
+from .msg_util import diagnostic, stamp_from_ns
+from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
+from .ros_params import merge_schemas
+
+NODE_SCHEMA = ParamSchema("turbine_plant", [
+    Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
+])
+SCHEMA = merge_schemas("turbine_plant", [NODE_SCHEMA, TURBINE_NODE_SCHEMA])
+BLADES = ["blade_1", "blade_2", "blade_3"]
+
+
+class TurbinePlantNode(FlightwindNode):
+    """ROS wrapper of the turbine's mechanical plant."""
+
+    NODE_NAME = "turbine_plant"
+    NAMESPACE = "/turbine"
+    SCHEMA = SCHEMA
+    PUBLICATIONS = {"shaft": ("sensor_msgs/msg/JointState", "stream"),
+                    "blade_pitch": ("sensor_msgs/msg/JointState", "stream"),
+                    "rotor_loads": ("geometry_msgs/msg/WrenchStamped", "stream"),
+                    "tower_loads": ("geometry_msgs/msg/WrenchStamped", "stream"),
+                    "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream")}
+
+    def setup(self) -> None:
+        p = self.params
+        self.sim = sim = build_simulation(p["turbine.scenario_yaml"], p["turbine.duration_s"])
+        self.dt_s = sim.dt_s
+        self.n_status = max(1, int(round(1.0 / (self.dt_s * p["status_rate_hz"]))))
+        st = sim.drivetrain.state
+        self.wind = sim.wind.speed(0.0)
+        self.pitch_cmd = sim.controller.output.pitch_command_rad
+        self.t_gen = sim.controller.output.torque_command_nm
+        self.q_aero, self.thrust = self._aero()
+        self.k = 0
+        for t in self.PUBLICATIONS:
+            self.publisher(t)
+        self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
+        self.create_subscription(JointState, "pitch_command", self._on_pitch, COMMAND_QOS)
+        self.create_subscription(JointState, "/grid/measurements", self._on_grid, SENSOR_SUB_QOS)
+        del st
+
+    def _aero(self):
+        sim = self.sim
+        v_rel = sim.tower.relative_wind(self.wind)
+        w_r = sim.drivetrain.state.omega_rotor_rad_s
+        pitch = sim.actuator.mean_pitch_rad
+        if sim.unsteady is not None:
+            return sim.unsteady.step(self.dt_s, v_rel, w_r, pitch)
+        return sim.aero.torque_thrust(v_rel, w_r, pitch)
+
+    def start(self) -> None:
+        self.t0_ns = self.now_ns()
+        self._publish(self.t0_ns)
+        self.rate_timer("mechanics", 1.0 / self.dt_s, self._tick)
+
+    def _on_wind(self, msg: Vector3Stamped) -> None:
+        self.wind = msg.vector.x
+
+    def _on_pitch(self, msg: JointState) -> None:
+        if msg.position:
+            self.pitch_cmd = msg.position[0]   # collective: every blade gets the same demand
+
+    def _on_grid(self, msg: JointState) -> None:
+        try:
+            self.t_gen = msg.position[list(msg.name).index("torque_em_nm")]
+        except ValueError:
+            pass
+
+    def _tick(self) -> None:
+        period_ns = int(round(self.dt_s * 1e9))
+        due = (self.now_ns() - self.t0_ns) // period_ns
+        while self.k < due:
+            sim, dt = self.sim, self.dt_s
+            t = self.k * dt
+            # aero of the step from the state at its start, the latest wind and pitch (batch order)
+            self.q_aero, self.thrust = self._aero()
+            sim.drivetrain.step(dt, self.q_aero, self.t_gen, t)
+            sim.tower.step(dt, self.thrust, t)
+            sim.actuator.step(dt, self.pitch_cmd)
+            self.k += 1
+            if self.k == due:
+                self._publish(self.t0_ns + self.k * period_ns)
+
+    def _publish(self, t_ns: int) -> None:
+        sim = self.sim
+        st = sim.drivetrain.state
+        stamp = stamp_from_ns(t_ns)
+        j = JointState()
+        j.header.stamp = stamp
+        j.name = ["rotor", "generator"]
+        j.position = [float(st.azimuth_rad), float(st.azimuth_rad * sim.params["drivetrain.gearbox_ratio"])]
+        j.velocity = [float(st.omega_rotor_rad_s), float(st.omega_gen_rad_s)]
+        j.effort = [float(self.q_aero), float(self.t_gen)]
+        self.publish("shaft", j)
+        b = JointState()
+        b.header.stamp = stamp
+        b.name = BLADES
+        b.position = [float(x) for x in sim.actuator.theta]
+        b.velocity = [float(x) for x in sim.actuator.rate]
+        self.publish("blade_pitch", b)
+        w = WrenchStamped()
+        w.header.stamp = stamp
+        w.header.frame_id = "shaft"
+        w.wrench.force.x, w.wrench.torque.x = float(self.thrust), float(self.q_aero)
+        self.publish("rotor_loads", w)
+        tl = WrenchStamped()
+        tl.header.stamp = stamp
+        tl.header.frame_id = "tower_base"
+        tl.wrench.torque.y = float(sim.tower.base_moment_nm())
+        tl.wrench.force.x = float(self.thrust)
+        self.publish("tower_loads", tl)
+        if self.k % self.n_status == 0:
+            self.publish("status", diagnostic("turbine_plant", 0, "ok", {
+                "rotor_rpm": st.omega_rotor_rad_s * 30.0 / math.pi, "pitch_deg": math.degrees(sim.actuator.mean_pitch_rad),
+                "power_aero_w": self.q_aero * st.omega_rotor_rad_s, "tower_top_m": sim.tower.x_m}, stamp))
+
+
+def main(args=None) -> None:
+    """Console-script entry point."""
+    sys.exit(run_node(TurbinePlantNode, args))
+
+
+if __name__ == "__main__":
+    main()

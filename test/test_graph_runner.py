@@ -1,0 +1,44 @@
+"""The graph runner in real time: one process per node, start-up gates, log prefixes, failure handling."""
+import yaml
+
+from flightwind_ros.bag.reader import topic_summary
+from flightwind_ros.bag.repair import needs_repair
+from flightwind_ros.graph.runner import run_graph
+from flightwind_ros.graph.scenario import load_graph_scenario
+from flightwind_ros.core.paths import config_path
+
+
+def test_dying_node_stops_the_rest_with_reason(tmp_path):
+    bad = tmp_path / "bad_controller.yaml"
+    bad.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"state_source": "telepathy"}}}))
+    sc = tmp_path / "dies.yaml"
+    sc.write_text(yaml.safe_dump({
+        "graph": {"name": "dies", "duration_s": 30.0},
+        "quad": {"scenario": str(config_path("scenarios", "quad_figure8.yaml"))},
+        "nodes": {"bag_recorder": {}, "trajectory": {},
+                  "quad_controller": {"params_file": str(bad)}}}))
+    res = run_graph(load_graph_scenario(sc), tmp_path / "run", echo_logs=False)
+    assert not res.ok and res.failed_node == "quad_controller"
+    assert "configuration error" in res.reason and "state_source" in res.reason
+    assert res.wall_s < 30.0                      # stopped at once, not after the scenario's 30 s
+    assert not needs_repair(res.bag)              # the recorder was stopped cleanly: bag finalised
+
+
+def test_realtime_quad_graph_records_everything(tmp_path, capsys):
+    plan = load_graph_scenario("graph_quad.yaml", 3.0)
+    res = run_graph(plan, tmp_path / "run", echo_logs=True)
+    assert res.ok, res.reason
+    err = capsys.readouterr().err
+    assert "[quad_plant]" in err and "[bag_recorder]" in err     # prefixed logs
+    summary = topic_summary(res.bag)
+    ns = {"quad_plant": "/quad/", "quad_sensors": "/quad/", "quad_controller": "/quad/", "trajectory": "/quad/",
+          "wind_field": "", "bag_recorder": ""}
+    total = {}
+    for node, st in res.stats.items():
+        for t, n in st["published"].items():
+            topic = t if t.startswith("/") else ns[node] + t
+            total[topic] = total.get(topic, 0) + n
+    assert total["/quad/imu"] > 100 and total["/quad/motor_command"] > 100   # the loop closed
+    for topic, n in total.items():
+        if n:
+            assert summary[topic]["count"] == n, topic                     # nothing lost
