@@ -62,14 +62,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _report_function():
     """The analysis package's report function, if it has one (``analyze_bag(bag, out)``)."""
-    try:
-        mod = importlib.import_module("flightwind_ros.analysis.cli")
-    except ModuleNotFoundError:
-        return None
-    for name in ("analyze_bag", "report_bag", "make_report"):
-        fn = getattr(mod, name, None)
-        if callable(fn):
-            return fn
+    for modname in ("flightwind_ros.analysis.cli", "flightwind_ros.analysis.analyze"):
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError:
+            continue
+        for name in ("analyze_bag", "report_bag", "make_report"):
+            fn = getattr(mod, name, None)
+            if callable(fn):
+                return fn
     return None
 
 

@@ -44,6 +44,11 @@ STREAM_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 #: Subscribers of sensor streams: best effort, shallow (newest sample wins).
 SENSOR_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
                             reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+#: Subscribers that must see every sample of a stream (the estimator integrates each IMU sample):
+#: reliable (the publishers are) with a queue that rides out a ~200 ms stall at 250 Hz. Measured with
+#: best effort under load: 2-3 % of the IMU samples never reached the estimator.
+SENSOR_QUEUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                              reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: Commands: reliable, depth 10, both sides.
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -227,6 +232,16 @@ class FlightwindNode(Node):
             self.start()
             self.get_logger().info(STARTED_MARK)
 
+    def flush_publishers(self, timeout_s: float = 1.0) -> None:
+        """Wait until reliable subscribers acknowledged the last messages (the recorder gets the final ones)."""
+        from rclpy.duration import Duration
+
+        for p in self.pubs.values():
+            try:
+                p.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:  # best-effort publishers / shut-down contexts: nothing to wait for
+                pass
+
     def stats(self) -> dict:
         """Counts, lateness and CPU figures of this node so far."""
         ru = resource.getrusage(resource.RUSAGE_SELF)
@@ -320,6 +335,7 @@ def run_node(cls: type[FlightwindNode], args: list[str] | None = None) -> int:
             try:
                 node.finish()
                 node.write_stats()
+                node.flush_publishers()
             finally:
                 node.destroy_node()
         rclpy.try_shutdown()

@@ -98,6 +98,7 @@ class QuadPlantNode(FlightwindNode):
         self.wind = (0.0, 0.0, 0.0)
         self.ticks = 0
         self.commanded = False
+        self._waiting = 0
         for t in self.PUBLICATIONS:
             self.publisher(t)
         self.create_subscription(JointState, "motor_command", self._on_command, COMMAND_QOS)
@@ -127,7 +128,9 @@ class QuadPlantNode(FlightwindNode):
         if not self.commanded and self.params["wait_for_command"]:
             # no controller yet: the vehicle's time stands still; keep offering the state to align on
             self.t0_ns = now
-            self._publish_state(now, force=True)
+            self._waiting += 1
+            if self._waiting % self.n_odom == 0:
+                self._publish_state(now, force=True, rotors=False)
             return
         period_ns = self.n_sub * self.dt_ns
         due = (now - self.t0_ns) // period_ns - self.ticks   # catch up a missed tick in real time
@@ -190,11 +193,11 @@ class QuadPlantNode(FlightwindNode):
         vel.twist.linear.x, vel.twist.linear.y, vel.twist.linear.z = vx, vy, vz
         self.publish("gps/velocity", vel)
 
-    def _publish_state(self, t_ns: int, force: bool = False) -> None:
-        k = self.ticks
+    def _publish_state(self, t_ns: int, force: bool = False, rotors: bool = True) -> None:
+        k = self.ticks if self.commanded or not self.params["wait_for_command"] else -1   # -1: no periodic ones
         plant = self.plant
         stamp = stamp_from_ns(t_ns)
-        if force or k % self.n_batt == 0:
+        if force or (k >= 0 and k % self.n_batt == 0):
             out = plant._outputs()
             v_batt, i_batt = out[0], out[1]
             P = self.vehicle.params
@@ -205,7 +208,7 @@ class QuadPlantNode(FlightwindNode):
                 power_supply_status=BatteryState.POWER_SUPPLY_STATUS_DISCHARGING)
             b.header.stamp = stamp
             self.publish("battery", b)
-        if force or k % self.n_odom == 0:
+        if force or (k >= 0 and k % self.n_odom == 0):
             s = plant.state_tuple
             o = Odometry()
             o.header.stamp = stamp
@@ -227,14 +230,14 @@ class QuadPlantNode(FlightwindNode):
             ta = o.twist.twist.angular
             ta.x, ta.y, ta.z = s[10], s[11], s[12]
             self.publish("odometry", o)
-        if force or k % self.n_rotor == 0:
+        if (force and rotors) or (k >= 0 and k % self.n_rotor == 0):
             j = JointState()
             j.header.stamp = stamp
             j.name = ROTORS
             j.velocity = [float(w) for w in plant.state_tuple[13:17]]
             j.effort = [float(f) for f in plant.rotor_thrust_n()]
             self.publish("rotor_state", j)
-        if k % self.n_status == 0 and not force:
+        if k > 0 and k % self.n_status == 0 and not force:
             sat = plant.motor_saturated.tolist()
             self.publish("status", diagnostic(
                 "quad_plant", 0 if not any(sat) else 1, "saturated" if any(sat) else "ok",

@@ -26,7 +26,7 @@ from flightwind_ros.quad.estimator import ESTIMATOR_SCHEMA
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
 from .msg_util import ns_from_stamp, step_time, stamp_from_ns
-from .node_base import SENSOR_SUB_QOS, FlightwindNode, run_node
+from .node_base import SENSOR_QUEUE_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
 from .ros_params import merge_schemas
 
 NODE_SCHEMA = ParamSchema("quad_sensors", [
@@ -103,11 +103,11 @@ class QuadSensorsNode(FlightwindNode):
         # Creation order matters under lockstep: messages of one instant are delivered together and the
         # executor serves subscriptions in creation order, so the IMU (the trigger) comes last.
         self.create_subscription(Odometry, "odometry", self._on_odometry, SENSOR_SUB_QOS)
-        self.create_subscription(NavSatFix, "gps", self._on_gps, SENSOR_SUB_QOS)
-        self.create_subscription(TwistStamped, "gps/velocity", self._on_gps_velocity, SENSOR_SUB_QOS)
-        self.create_subscription(FluidPressure, "baro", self._on_baro, SENSOR_SUB_QOS)
-        self.create_subscription(MagneticField, "mag", self._on_mag, SENSOR_SUB_QOS)
-        self.create_subscription(Imu, "imu", self._on_imu, SENSOR_SUB_QOS)
+        self.create_subscription(NavSatFix, "gps", self._on_gps, SENSOR_QUEUE_QOS)
+        self.create_subscription(TwistStamped, "gps/velocity", self._on_gps_velocity, SENSOR_QUEUE_QOS)
+        self.create_subscription(FluidPressure, "baro", self._on_baro, SENSOR_QUEUE_QOS)
+        self.create_subscription(MagneticField, "mag", self._on_mag, SENSOR_QUEUE_QOS)
+        self.create_subscription(Imu, "imu", self._on_imu, SENSOR_QUEUE_QOS)
 
     # ------------------------------------------------------------------ helpers
     def _t(self, t_ns: int) -> float:

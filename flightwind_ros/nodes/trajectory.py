@@ -89,10 +89,9 @@ class TrajectoryNode(FlightwindNode):
 
     def _on_timer(self) -> None:
         due = (self.now_ns() - self.t0_ns) // int(round(self.period_s * 1e9))
-        while self.k < due:   # catch up a missed tick in real time; exactly one under lockstep
+        while self.k < due:   # a late timer publishes every missed sample (own stamp); one under lockstep
             self.k += 1
-            if self.k == due:
-                self._publish_sample()
+            self._publish_sample()
 
     def _publish_sample(self) -> None:
         t = self.period_s * self.k

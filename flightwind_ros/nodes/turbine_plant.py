@@ -102,8 +102,7 @@ class TurbinePlantNode(FlightwindNode):
             sim.tower.step(dt, self.thrust, t)
             sim.actuator.step(dt, self.pitch_cmd)
             self.k += 1
-            if self.k == due:
-                self._publish(self.t0_ns + self.k * period_ns)
+            self._publish(self.t0_ns + self.k * period_ns)
 
     def _publish(self, t_ns: int) -> None:
         sim = self.sim

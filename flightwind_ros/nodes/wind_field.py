@@ -88,8 +88,8 @@ class WindFieldNode(FlightwindNode):
 
     def _on_quad(self) -> None:
         due = (self.now_ns() - self.t0_ns) // self.q_period_ns
-        if due > self.kq:
-            self.kq = due
+        while self.kq < due:   # every missed sample, with its own stamp
+            self.kq += 1
             self._quad_sample()
 
     def _quad_sample(self) -> None:
@@ -106,8 +106,8 @@ class WindFieldNode(FlightwindNode):
 
     def _on_turbine(self) -> None:
         due = (self.now_ns() - self.t0_ns) // int(round(self.t_period_s * 1e9))
-        if due > self.kt:
-            self.kt = due
+        while self.kt < due:
+            self.kt += 1
             self._turbine_sample()
 
     def _turbine_sample(self) -> None:
