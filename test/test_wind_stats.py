@@ -49,3 +49,8 @@ def test_binned_power_curve_iec_bins():
     assert list(pc["n"]) == [3, 1, 1, 1]
     assert pc["p"][0] == pytest.approx(3.0)
     assert math.isclose(pc["edges"][0][0], 4.75)
+
+
+def test_weibull_fit_of_steady_wind_is_refused():
+    with pytest.raises(ValueError, match="steady wind"):
+        wind_stats.weibull_fit(np.full(100, 13.0))

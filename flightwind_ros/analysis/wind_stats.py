@@ -30,6 +30,8 @@ def weibull_fit(v_m_s) -> tuple[float, float]:
     v = v[np.isfinite(v) & (v > 0)]
     if v.size < 10:
         raise ValueError(f"{v.size} positive wind samples: too few for a Weibull fit")
+    if np.std(v) < 1e-6 * np.mean(v):
+        raise ValueError(f"steady wind ({np.mean(v):.3g} m/s): no distribution to fit")
     k, _, c = stats.weibull_min.fit(v, floc=0.0)
     return float(k), float(c)
 
