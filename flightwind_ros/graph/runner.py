@@ -35,6 +35,121 @@ from .scenario import GraphPlan
 log = logging.getLogger("flightwind.run")
 
 
+# ----------------------------------------------------------------------------- scheduling
+@dataclass(frozen=True)
+class Scheduling:
+    """How the kernel schedules one node process in a real-time run.
+
+    ``policy`` ``fifo`` (SCHED_FIFO, fixed priority 1-99, what a Linux autopilot gives its
+    sensor -> estimator -> controller chain), ``rr`` (SCHED_RR) or ``other`` (the normal time-sharing
+    scheduler, ``nice`` -20..19); ``cpus`` pins the process to those CPUs (``None`` = all).
+    A real-time policy the process may not use (no CAP_SYS_NICE / RLIMIT_RTPRIO) falls back to
+    ``nice`` = ``fallback_nice`` with a logged note.
+    """
+
+    policy: str = "other"
+    priority: int = 0
+    nice: int = 0
+    cpus: tuple[int, ...] | None = None
+    fallback_nice: int = -10
+
+    POLICIES = ("fifo", "rr", "other")
+
+    @classmethod
+    def from_dict(cls, d, key: str = "scheduling", source: str | None = None) -> "Scheduling":
+        from flightwind_ros.core.params import ConfigError
+
+        if not isinstance(d, dict):
+            raise ConfigError(key, d, "expected {policy: fifo|rr|other, priority: 1-99, nice: -20..19, "
+                                      "cpus: [..]}", source)
+        unknown = set(d) - {"policy", "priority", "nice", "cpus", "fallback_nice"}
+        if unknown:
+            raise ConfigError(f"{key}.{sorted(unknown)[0]}", d[sorted(unknown)[0]],
+                              "scheduling takes policy, priority, nice, cpus, fallback_nice", source)
+        policy = str(d.get("policy", "other"))
+        if policy not in cls.POLICIES:
+            raise ConfigError(f"{key}.policy", policy, f"one of {cls.POLICIES}", source)
+        prio = d.get("priority", 50 if policy != "other" else 0)
+        if not isinstance(prio, int) or (policy != "other" and not 1 <= prio <= 99):
+            raise ConfigError(f"{key}.priority", prio, "integer 1-99 for fifo/rr", source)
+        for k in ("nice", "fallback_nice"):
+            v = d.get(k, 0 if k == "nice" else -10)
+            if not isinstance(v, int) or not -20 <= v <= 19:
+                raise ConfigError(f"{key}.{k}", v, "integer -20..19", source)
+        cpus = d.get("cpus")
+        if cpus is not None:
+            n = os.cpu_count() or 1
+            if not isinstance(cpus, (list, tuple)) or not cpus or not all(isinstance(c, int) and 0 <= c < n
+                                                                          for c in cpus):
+                raise ConfigError(f"{key}.cpus", cpus, f"non-empty list of CPU numbers 0..{n - 1}", source)
+            cpus = tuple(cpus)
+        return cls(policy, prio if policy != "other" else 0, d.get("nice", 0), cpus, d.get("fallback_nice", -10))
+
+    def as_dict(self) -> dict:
+        return {"policy": self.policy, "priority": self.priority, "nice": self.nice,
+                "cpus": list(self.cpus) if self.cpus else None, "fallback_nice": self.fallback_nice}
+
+    def apply(self, pid: int) -> str:
+        """Apply to every thread of ``pid`` (threads created later inherit); return what was applied."""
+        tids = [pid]
+        try:
+            tids = sorted({pid, *(int(t) for t in os.listdir(f"/proc/{pid}/task"))})
+        except OSError:
+            pass
+        applied = self.describe()
+        for tid in tids:
+            try:
+                if self.cpus:
+                    os.sched_setaffinity(tid, self.cpus)
+                if self.policy == "other":
+                    os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                    if self.nice:
+                        os.setpriority(os.PRIO_PROCESS, tid, self.nice)
+                else:
+                    pol = os.SCHED_FIFO if self.policy == "fifo" else os.SCHED_RR
+                    try:
+                        os.sched_setscheduler(tid, pol, os.sched_param(self.priority))
+                    except PermissionError:
+                        try:
+                            os.setpriority(os.PRIO_PROCESS, tid, self.fallback_nice)
+                            applied = f"nice {self.fallback_nice} (SCHED_{self.policy.upper()} not permitted)"
+                        except PermissionError:
+                            applied = f"default (neither SCHED_{self.policy.upper()} nor nice permitted)"
+            except (ProcessLookupError, FileNotFoundError):
+                continue   # a thread (or the process) ended meanwhile
+        return applied
+
+    def describe(self) -> str:
+        what = (f"SCHED_{self.policy.upper()} priority {self.priority}" if self.policy != "other"
+                else f"SCHED_OTHER nice {self.nice}")
+        return what + (f", CPUs {list(self.cpus)}" if self.cpus else "")
+
+
+#: Default scheduling of our executables in real-time runs (a scenario's ``nodes.<name>.scheduling``
+#: replaces it). The quadrotor's sensor -> estimator -> controller chain gets the highest fixed
+#: priorities, downstream above upstream so a sample goes through the chain before its producer
+#: continues with slower work, as a Linux autopilot schedules its IMU driver, estimator and rate
+#: controller; the other timer-driven nodes come next, so that they hold their rates ahead of
+#: unrelated time-sharing work; the recorder stays time-shared (deep queues absorb its delays).
+DEFAULT_SCHEDULING: dict[str, Scheduling] = {
+    "quad_controller": Scheduling("fifo", 82),
+    "quad_sensors": Scheduling("fifo", 81),
+    "quad_plant": Scheduling("fifo", 80),
+    "trajectory": Scheduling("fifo", 60),
+    "wind_field": Scheduling("fifo", 60),
+    "turbine_controller": Scheduling("fifo", 62),
+    "grid_interface": Scheduling("fifo", 61),
+    "turbine_plant": Scheduling("fifo", 60),
+}
+
+
+def node_scheduling(spec) -> Scheduling | None:
+    """The scheduling of one node: the scenario's ``scheduling`` entry, else the default of its executable."""
+    if spec.scheduling is not None:
+        return Scheduling.from_dict(spec.scheduling)
+    return DEFAULT_SCHEDULING.get(spec.executable)
+
+
 @dataclass
 class RunResult:
     """Outcome of a graph run."""
@@ -79,6 +194,7 @@ class _Proc:
         self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                   bufsize=1, start_new_session=True)
         self.echo = echo
+        self.sched: Scheduling | None = None
         self.t = threading.Thread(target=self._pump, daemon=True)
         self.t.start()
 
@@ -162,8 +278,12 @@ def collect_stats(stats_dir: Path) -> dict:
 
 def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLike | None = None,
               lockstep: bool = False, echo_logs: bool = True, env: dict | None = None,
-              start_timeout_s: float = 60.0) -> RunResult:
-    """Run ``plan`` (real time or lockstep) for ``plan.duration_s``; leave a finished bag."""
+              start_timeout_s: float = 60.0, realtime_scheduling: bool = True) -> RunResult:
+    """Run ``plan`` (real time or lockstep) for ``plan.duration_s``; leave a finished bag.
+
+    In real time every node gets its :func:`node_scheduling` (``realtime_scheduling=False``: all
+    time-shared, as before).
+    """
     run_dir = Path(run_dir)
     has_recorder = any(n.executable == "bag_recorder" for n in plan.nodes)
     bag = Path(bag) if bag is not None else (run_dir / "bag" if has_recorder else None)
@@ -179,6 +299,7 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
     if lockstep:
         return _run_lockstep(plan, run_dir, bag, paths, env, echo_logs, wall0)
     procs: list[_Proc] = []
+    sched_report: dict[str, str] = {}
     failed = None
     reason = ""
     try:
@@ -189,6 +310,12 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
                 cmd += ["--params-file", f]
             pr = _Proc(n.name, cmd, env, echo=echo_logs)
             procs.append(pr)
+            sched = node_scheduling(n) if realtime_scheduling else None
+            if sched is not None:
+                pr.sched = sched
+                applied = sched.apply(pr.p.pid)
+                sched_report[n.name] = applied
+                (log.info if applied == sched.describe() else log.warning)("%s: %s", n.name, applied)
             if n.executable == "bag_recorder":
                 if not pr.ready.wait(start_timeout_s):
                     failed, reason = n.name, "did not report 'recording to' in time"
@@ -204,6 +331,9 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
                         "\n  ".join(list(pr.tail)[-8:])
                     break
             time.sleep(0.05)
+        for pr in procs:   # threads created before the first apply() (none expected) get it too
+            if pr.sched is not None and pr.poll() is None:
+                pr.sched.apply(pr.p.pid)
         t_start = time.monotonic()
         while failed is None and time.monotonic() - t_start < plan.duration_s:
             for pr in procs:
@@ -223,7 +353,8 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
     wall = time.monotonic() - wall0
     if failed:
         log.error("run stopped: %s", reason)
-    return RunResult(failed is None, run_dir, bag, False, wall, failed, reason, collect_stats(paths["stats_dir"]))
+    return RunResult(failed is None, run_dir, bag, False, wall, failed, reason, collect_stats(paths["stats_dir"]),
+                     {"scheduling": sched_report})
 
 
 def _run_lockstep(plan: GraphPlan, run_dir: Path, bag: Path | None, paths: dict, env: dict, echo: bool,

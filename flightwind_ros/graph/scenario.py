@@ -80,6 +80,7 @@ class NodeSpec:
     params: dict                   # flat, validated (ours) or as given (foreign)
     params_file: str | None = None  # user file passed through
     namespace: str | None = None
+    scheduling: dict | None = None  # real-time runs: {policy, priority, cpus} (graph/runner.py Scheduling)
 
     @property
     def ours(self) -> bool:
@@ -322,6 +323,7 @@ def load_graph_scenario(path: str | os.PathLike, duration_s: float | None = None
     dur = float(duration_s if duration_s is not None else graph.get("duration_s", max(durations or [10.0])))
     if not dur > 0:
         raise ConfigError("duration_s", dur, "must be > 0", p)
+    ctx.run_duration_s = dur   # turbine: the wind record spans the run, as `flightwind sim turbine --duration`
     nodes_doc = doc["nodes"]
     if not isinstance(nodes_doc, Mapping) or not nodes_doc:
         raise ConfigError("nodes", nodes_doc, "expected a mapping node name -> {executable, params, params_file}", p)
@@ -330,10 +332,11 @@ def load_graph_scenario(path: str | os.PathLike, duration_s: float | None = None
         ent = dict(ent or {})
         exe = str(ent.pop("executable", name))
         pfile = ent.pop("params_file", None)
+        sched = ent.pop("scheduling", None)
         over = ent.pop("params", None) or {}
         if ent:
             raise ConfigError(f"nodes.{name}.{next(iter(ent))}", ent[next(iter(ent))],
-                              "a node takes executable, params, params_file", p)
+                              "a node takes executable, params, params_file, scheduling", p)
         cls = node_class(exe)
         if pfile:
             pfile = str(resolve(pfile, p))
@@ -348,7 +351,11 @@ def load_graph_scenario(path: str | os.PathLike, duration_s: float | None = None
                 params = cls.full_schema().validate(params, source=f"{p} (node {name})")
             except ConfigError as err:
                 raise err if err.source else err.with_source(p) from None
-        nodes.append(NodeSpec(name, exe, params, pfile, cls.NAMESPACE if cls else None))
+        if sched is not None:
+            from flightwind_ros.graph.runner import Scheduling
+
+            sched = Scheduling.from_dict(sched, f"nodes.{name}.scheduling", p).as_dict()
+        nodes.append(NodeSpec(name, exe, params, pfile, cls.NAMESPACE if cls else None, sched))
     rec = doc.get("record") or {"topics": "auto"}
     topics = rec.get("topics", "auto")
     if topics == "auto":
@@ -364,7 +371,11 @@ def load_graph_scenario(path: str | os.PathLike, duration_s: float | None = None
     if quad_doc is not None:
         systems["quad"] = {"scenario_file": quad_path, "document": quad_doc}
     if turbine_doc is not None:
-        systems["turbine"] = {"scenario_file": turbine_path, "document": turbine_doc}
+        from flightwind_ros.graph import turbine_resolve
+
+        # rotor radius, air density, LVRT grid code: what the analysis reads from /flightwind/run_info
+        systems["turbine"] = {"scenario_file": turbine_path, "document": turbine_doc,
+                              "parameters": turbine_resolve.run_info(ctx)}
     seed = int(graph.get("seed", ctx.quad.scenario["seed"] if quad_doc is not None else 0))
     return GraphPlan(p, str(graph.get("name", Path(p).stem)), dur, seed, nodes, systems, sorted(set(record)),
                      json.loads(json.dumps(doc, default=str)))

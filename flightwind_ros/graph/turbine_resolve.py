@@ -1,92 +1,241 @@
-"""Turbine side of the graph: one resolved turbine scenario shared by the turbine nodes.
+"""Turbine side of the graph: the turbine core's parameters, one ROS parameter each, per node.
 
-The turbine core configures itself from its scenario file (turbine mechanics/controller file,
-rotor file, electrical file). The graph passes every turbine node the *resolved* scenario
-document as one string parameter ``turbine.scenario_yaml`` (paths made absolute), and each
-node builds the core's own initialised :class:`~flightwind_ros.turbine.sim.TurbineSimulation`
-from it (:func:`build_simulation`), then uses only its part of it: the plant its rotor
-aerodynamics, drivetrain, tower and pitch actuators; the controller its TurbineController; the
-grid interface its generator model. So every node starts from the same steady operating point
-the batch runner starts from.
+The turbine core configures itself from a chain of files: the scenario (wind, dip, initial
+perturbation) names the turbine file (drivetrain, tower, pitch actuator, controller), which
+names the rotor file (blade table, polars) and the electrical file (DFIG, converter, grid,
+LVRT). The graph resolves that chain once (:func:`resolved`) and writes into each turbine
+node's parameter file the individual parameters of the core schemas that node uses, exactly as
+the quadrotor nodes get ``vehicle.*`` / ``controller.*``:
+
+==================== ================================================================= ==========================
+node                 core schemas (ROS parameter names)                                 own parameters
+==================== ================================================================= ==========================
+turbine_plant        ``rotor.*`` (:data:`~flightwind_ros.turbine.bem.ROTOR_SCHEMA`);    ``aero_model``,
+                     ``drivetrain.*``, ``tower.*``, ``pitch_actuator.*``,                ``initial.*``, ``rotor_dir``,
+                     ``controller.*`` (:data:`MECHANICS_SCHEMA`: the turbine file's      ``status_rate_hz``
+                     schema without its two file links)
+turbine_controller   the same ``rotor.*`` and turbine parameters                        ``initial.*``, ``rotor_dir``,
+                                                                                        ``status_rate_hz``
+grid_interface       ``dfig.*``, ``rsc.*``, ``gsc.*``, ``dc_link.*``, ``chopper.*``,     ``model``, ``step_s``,
+                     ``crowbar.*``, ``grid.*``, ``lvrt.*``, ``control.*``, ``sim.*``     ``generator_efficiency``,
+                     (:data:`~flightwind_ros.turbine.grid_interface.GRID_INTERFACE_SCHEMA`) ``initial.gen_*``
+wind_field           ``turbine.wind.*`` (the turbine scenario's ``WIND_SCHEMA``)         ``turbine.duration_s`` ...
+==================== ================================================================= ==========================
+
+Paths (``rotor.blade_file``, ``rotor.airfoil_files``, ``turbine.wind.file``) stay strings; the
+resolver writes them absolute. The scenario's dip section becomes ``grid.dip.*`` as in the batch
+runner. Each node builds the core's own objects from its parameters (:func:`rotor_model`,
+:func:`mechanical_simulation`, :func:`generator`) and initialises them the way
+:meth:`~flightwind_ros.turbine.sim.TurbineSimulation.initialise` does, at the steady operating
+point of ``initial.wind_m_s`` (the wind model's mean); the grid interface, which has no rotor
+model, gets that point's generator speed and torque as ``initial.gen_speed_rad_s`` /
+``initial.gen_torque_nm``. So the graph starts where the batch runner starts, to the last bit
+(floats are written with ``repr`` precision).
+
+This module never imports rclpy: the nodes and the CLI share it.
 """
 from __future__ import annotations
 
-import os
-import tempfile
-from functools import lru_cache
+import math
+from dataclasses import dataclass
+from pathlib import Path
 
-import yaml
-
-from flightwind_ros.core.params import ConfigError, Param, ParamSchema
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, read_ros_params, subtree
 
 GRAPH_OVERRIDES: dict = {}
 
-TURBINE_NODE_SCHEMA = ParamSchema("turbine", [
-    Param("turbine.scenario_yaml", "", "the resolved turbine scenario document (YAML text, absolute paths)"),
-    Param("turbine.duration_s", 60.0, "span of synthesised wind records", "s", min=0.0, min_exclusive=True),
+#: the turbine file's links to the other files: meaningless on a node that is given those files' parameters
+FILE_LINKS = ("rotor_file", "electrical_file")
+
+
+def _mechanics_schema() -> ParamSchema:
+    from flightwind_ros.turbine.turbine_params import TURBINE_SCHEMA
+
+    return ParamSchema("turbine mechanics and controller", [p for p in TURBINE_SCHEMA.params if p.name not in FILE_LINKS],
+                       TURBINE_SCHEMA.checks)
+
+
+def _prefixed(name: str, prefix: str, schema: ParamSchema) -> ParamSchema:
+    from flightwind_ros.nodes.ros_params import merge_schemas
+
+    return merge_schemas(name, {prefix: schema})
+
+
+MECHANICS_SCHEMA = _mechanics_schema()
+
+INITIAL_SCHEMA = ParamSchema("initial state", [
+    Param("initial.wind_m_s", 11.4, "wind speed whose steady operating point the run starts from (the graph "
+          "resolver writes the wind model's mean, as the batch runner uses)", "m/s", min=0.5, max=40.0),
+    Param("initial.speed_factor", 1.0, "start at this factor x the steady rotor speed", "-", min=0.1, max=2.0),
+    Param("initial.pitch_offset_deg", 0.0, "start at the steady pitch plus this offset (clipped at 0)", "deg",
+          min=-30.0, max=30.0),
+])
+
+ROTOR_DIR_SCHEMA = ParamSchema("rotor files", [
+    Param("rotor_dir", "", "folder that relative rotor.blade_file / rotor.airfoil_files are resolved against "
+          "('' = the shipped config/turbines/nrel5mw; the graph resolver writes absolute paths)"),
 ])
 
 
-def _absolute(doc: dict, base: str) -> dict:
-    from flightwind_ros.core.paths import resolve
+def rotor_schema() -> ParamSchema:
+    """``rotor.*``: the BEM rotor schema, prefixed."""
+    from flightwind_ros.turbine.bem import ROTOR_SCHEMA
 
-    doc = {k: (dict(v) if isinstance(v, dict) else v) for k, v in doc.items()}
-    sc = doc.setdefault("scenario", {})
-    sc["turbine_file"] = str(resolve(sc.get("turbine_file", "../turbines/nrel5mw/turbine.yaml"), base))
-    for sec, key in (("grid", "electrical_file"), ("wind", "file")):
-        if doc.get(sec, {}).get(key):
-            doc[sec][key] = str(resolve(doc[sec][key], base))
-    return doc
+    return _prefixed("rotor", "rotor", ROTOR_SCHEMA)
 
 
-def duration_s(ctx) -> float:
-    return float((ctx.turbine_doc.get("scenario") or {}).get("duration_s", 60.0))
+def turbine_wind_schema() -> ParamSchema:
+    """``turbine.wind.*``: the turbine scenario's wind schema, prefixed, plus the record span."""
+    from flightwind_ros.turbine.scenario import WIND_SCHEMA
+
+    span = ParamSchema("turbine wind span", [
+        Param("turbine.duration_s", 60.0, "span of the synthesised wind record (Kaimal: periodic beyond it)", "s",
+              min=0.0, min_exclusive=True, max=1e6)])
+    from flightwind_ros.nodes.ros_params import merge_schemas
+
+    return merge_schemas("turbine wind", [span, _prefixed("turbine wind", "turbine.wind", WIND_SCHEMA)])
 
 
-def _common(ctx, dur: float | None = None) -> dict:
-    doc = _absolute(ctx.turbine_doc, ctx.turbine_path)
-    text = yaml.safe_dump(doc, sort_keys=False)
-    scenario_from_text(text)   # validate now (one ConfigError naming the key) rather than in every node
-    return {"turbine.scenario_yaml": text, "turbine.duration_s": float(dur or duration_s(ctx))}
+# ----------------------------------------------------------------------------- node-side builders
+_ROTORS: dict = {}
 
 
-def wind_params(ctx) -> dict:
-    sc = scenario_from_text(_common(ctx)["turbine.scenario_yaml"])
-    p = load_params(_common(ctx)["turbine.scenario_yaml"])
-    return {"turbine.enabled": True, "turbine.seed": int(sc.wind["seed"]), "turbine.rate_hz": 1.0 / p["controller.dt_s"],
-            "turbine.plant_dt_s": float(p["controller.dt_s"]),
-            "turbine.scenario_file": "", **{f"turbine_doc.{k}": v for k, v in _common(ctx).items()}}
+def rotor_model(p: dict):
+    """(BladeElementMomentum, its AeroTable) from a node's ``rotor.*`` and ``rotor_dir`` (cached per process).
+
+    The lockstep container composes plant and controller in one process: they share one rotor.
+    """
+    from flightwind_ros.core.paths import config_path
+    from flightwind_ros.turbine.bem import BladeElementMomentum
+
+    values = subtree(p, "rotor")
+    base = Path(p.get("rotor_dir") or config_path("turbines", "nrel5mw"))
+    key = repr((str(base), sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in values.items())))
+    if key not in _ROTORS:
+        rotor = BladeElementMomentum.from_params(values, base=base / "rotor.yaml")
+        _ROTORS[key] = (rotor, rotor.aero_table())
+    return _ROTORS[key]
 
 
-def plant_params(ctx) -> dict:
-    return _common(ctx)
+def turbine_params(p: dict):
+    """The core's TurbineParams from a node's mechanics/controller parameters."""
+    from flightwind_ros.turbine.turbine_params import TurbineParams
+
+    return TurbineParams({q.name: p[q.name] for q in MECHANICS_SCHEMA.params}, None)
 
 
-def controller_params(ctx) -> dict:
-    return _common(ctx)
+def mechanical_simulation(p: dict, controller: bool = False, unsteady: bool = False):
+    """The core TurbineSimulation (drivetrain, tower, pitch actuators, controller), initialised.
+
+    ``controller=True`` builds the controller as the batch runner does (gain design, MPPT table), else a
+    plain one whose reset commands (the steady pitch and torque) are all the plant uses;
+    ``unsteady=True`` the unsteady rotor model. Initialised exactly as
+    :meth:`TurbineSimulation.initialise` at ``initial.wind_m_s``.
+    """
+    from flightwind_ros.turbine.sim import TurbineSimulation, build_controller
+    from flightwind_ros.wind.deterministic import SteadyWind
+
+    params = turbine_params(p)
+    rotor, table = rotor_model(p)
+    if controller:
+        ctrl = build_controller(params, table, rotor.radius_m)[0]
+    else:   # only its reset commands (steady pitch and torque) are used: skip the MPPT table / gain design
+        from flightwind_ros.turbine.controller import TurbineController
+        from flightwind_ros.turbine.turbine_params import TurbineParams
+
+        ctrl = TurbineController.from_params(TurbineParams({**params.values, "controller.torque.mode": "k_omega2"}))
+    unst = None
+    if unsteady:
+        from flightwind_ros.turbine.unsteady import UnsteadyRotorAero
+
+        unst = UnsteadyRotorAero(rotor)
+    sim = TurbineSimulation(params, table, SteadyWind(p["initial.wind_m_s"]), controller=ctrl, unsteady=unst,
+                            rotor_radius_m=rotor.radius_m, air_density=rotor.rho)
+    sim.initialise(speed_factor=p["initial.speed_factor"], pitch_offset_rad=math.radians(p["initial.pitch_offset_deg"]))
+    return sim
 
 
-def grid_params(ctx) -> dict:
-    return _common(ctx)
+GENERATOR_SCHEMA = ParamSchema("generator", [
+    Param("model", "averaged", "generator model: ideal torque-following, or the averaged DFIG + converter + grid "
+          "(dfig.*, rsc.*, ... below; unused when ideal)", choices=("ideal", "averaged")),
+    Param("generator_efficiency", 0.944, "ideal model: P_elec = efficiency x torque x speed "
+          "(the turbine file's drivetrain.generator_efficiency)", "-", min=0.5, max=1.0),
+    Param("step_s", 0.01, "electrical step per generator command: the turbine controller's controller.dt_s", "s",
+          min=1e-4, max=1.0),
+    Param("initial.gen_speed_rad_s", 122.9096, "generator speed of the initial steady operating point (HSS)", "rad/s",
+          min=0.0, max=1000.0),
+    Param("initial.gen_torque_nm", 43093.55, "generator torque of the initial steady operating point (HSS)", "N·m",
+          min=-1e7, max=1e7),
+])
 
 
-@lru_cache(maxsize=4)
-def scenario_from_text(text: str):
-    """A TurbineScenario from YAML text (via a temporary file: the core loader reads files)."""
-    from flightwind_ros.turbine.scenario import load_scenario
+def generator(p: dict):
+    """The batch runner's generator object (IdealGenerator or GridGenerator over GridInterface), reset."""
+    from flightwind_ros.turbine.sim import GridGenerator, IdealGenerator
 
-    if not text.strip():
-        raise ConfigError("turbine.scenario_yaml", "", "empty: the node needs the resolved turbine scenario")
-    fd, path = tempfile.mkstemp(suffix=".yaml", prefix="turbine_scenario_")
+    if p["model"] == "ideal":
+        gen = IdealGenerator(p["generator_efficiency"])
+    else:
+        from flightwind_ros.turbine.grid_interface import GRID_INTERFACE_SCHEMA, GridInterface
+
+        gen = GridGenerator(GridInterface({q.name: p[q.name] for q in GRID_INTERFACE_SCHEMA.params}))
+    gen.reset(p["initial.gen_speed_rad_s"], p["initial.gen_torque_nm"])
+    return gen
+
+
+def make_turbine_wind(p: dict):
+    """wind_field's hub wind: t -> (u, 0, 0) from ``turbine.wind.*`` (the core's own wind factory)."""
+    from flightwind_ros.turbine.scenario import (GRID_SCHEMA, POWER_CURVE_SCHEMA, SCENARIO_SCHEMA, TurbineScenario,
+                                                  make_wind)
+
+    sc = TurbineScenario(SCENARIO_SCHEMA.defaults(), subtree(p, "turbine.wind"), POWER_CURVE_SCHEMA.defaults(),
+                         GRID_SCHEMA.defaults(), None)
+    if sc.wind["model"] == "csv" and not sc.wind["file"]:
+        raise ConfigError("turbine.wind.file", "", "wind model 'csv' needs a file")
+    model = make_wind(sc, p["turbine.duration_s"])
+
+    def hub(t: float):
+        return (model.speed(t), 0.0, 0.0)
+    return hub
+
+
+# ----------------------------------------------------------------------------- resolution (graph side)
+@dataclass
+class Resolved:
+    """The turbine file chain of one graph scenario, validated by the core schemas."""
+
+    scenario: object            # TurbineScenario
+    params: object              # TurbineParams
+    rotor: dict                 # ROTOR_SCHEMA values, paths absolute
+    electrical: dict | None     # GRID_INTERFACE_SCHEMA values (averaged model), dip applied
+    wind: dict                  # WIND_SCHEMA values, file absolute
+    wind_mean_m_s: float
+    duration_s: float
+
+
+def _scenario(ctx):
+    from flightwind_ros.turbine import scenario as ts
+
+    src = ctx.turbine_path
+    doc = ctx.turbine_doc or {}
+    if "scenario" not in doc:
+        raise ConfigError("turbine.scenario", None, "the turbine scenario has no 'scenario:' section", src)
+    parts = {}
+    for name, schema in ts.KNOWN_SECTIONS.items():
+        sec = doc.get(name) or {}
+        if not isinstance(sec, dict):
+            raise ConfigError(name, sec, "expected a mapping", src)
+        try:
+            parts[name] = schema.validate(sec)
+        except ConfigError as err:
+            raise ConfigError(f"{name}.{err.key}", err.value, err.allowed, src) from None
+    sc = ts.TurbineScenario(parts["scenario"], parts["wind"], parts["power_curve"], parts["grid"], Path(src))
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        sc = load_scenario(path)
-    finally:
-        os.unlink(path)
-    sc.source = None
+        ts._cross_checks(sc)
+    except ConfigError as err:
+        raise err.with_source(src) from None
     if sc.scenario["kind"] != "time":
-        raise ConfigError("scenario.kind", sc.scenario["kind"], "the graph runs time simulations ('time')")
+        raise ConfigError("scenario.kind", sc.scenario["kind"], "the graph runs time simulations ('time')", src)
     return sc
 
 
@@ -100,57 +249,123 @@ def _overrides(sc) -> dict:
     return ov
 
 
-@lru_cache(maxsize=4)
-def load_params(text: str):
+def duration_s(ctx) -> float:
+    return float((ctx.turbine_doc.get("scenario") or {}).get("duration_s", 60.0))
+
+
+def resolved(ctx) -> Resolved:
+    """Resolve (once per graph scenario) the turbine chain the batch runner would load."""
+    if getattr(ctx, "_turbine", None) is not None:
+        return ctx._turbine
+    from flightwind_ros.core.paths import config_path, resolve
+    from flightwind_ros.turbine.bem import ROTOR_SCHEMA
+    from flightwind_ros.turbine.scenario import make_wind
     from flightwind_ros.turbine.turbine_params import load_turbine_params
 
-    sc = scenario_from_text(text)
-    return load_turbine_params(sc.turbine_file, _overrides(sc))
-
-
-def build_simulation(text: str, duration_s: float):
-    """The core's TurbineSimulation for this scenario, initialised at its steady operating point."""
-    import math
-
-    from flightwind_ros.turbine.scenario import make_wind
-    from flightwind_ros.turbine.sim import GridGenerator, TurbineSimulation, build_controller, load_rotor
-
-    sc = scenario_from_text(text)
-    params = load_params(text)
-    rotor, table = load_rotor(params)
-    generator = None
+    sc = _scenario(ctx)
+    params = load_turbine_params(sc.turbine_file, _overrides(sc))
+    rpath = params.linked_file("rotor_file")
+    if not rpath.exists():          # as BladeElementMomentum.from_config(None): the shipped rotor
+        rpath = config_path("turbines", "nrel5mw", "rotor.yaml")
+    rotor = ROTOR_SCHEMA.validate(read_ros_params(rpath), source=str(rpath))
+    rotor["blade_file"] = str(resolve(rotor["blade_file"], rpath))
+    rotor["airfoil_files"] = [str(resolve(f, rpath)) for f in rotor["airfoil_files"]]
+    electrical = None
     if sc.scenario["electrical"] != "ideal":
-        from flightwind_ros.turbine.grid_interface import GridInterface
+        from flightwind_ros.turbine.grid_interface import DEFAULT_CONFIG, GRID_INTERFACE_SCHEMA
 
         g = sc.grid
         efile = sc.resolve(g["electrical_file"]) if g["electrical_file"] else params.linked_file("electrical_file")
-        ov = {}
+        if not efile.exists():
+            efile = config_path(*DEFAULT_CONFIG)
+        values = read_ros_params(efile)
         if g["dip_enabled"]:
-            ov = {"grid.dip.enabled": True, "grid.dip.start_s": g["dip_start_s"],
-                  "grid.dip.residual_pu": g["dip_retained_pu"], "grid.dip.duration_s": g["dip_duration_s"],
-                  "grid.dip.recovery_s": g["dip_recovery_s"]}
-        generator = GridGenerator(GridInterface.from_config(efile if efile.exists() else None, ov))
-    wind = make_wind(sc, duration_s)
-    controller, _ = build_controller(params, table, rotor.radius_m)
-    unsteady = None
-    if sc.scenario["aero_model"] == "unsteady":
-        from flightwind_ros.turbine.unsteady import UnsteadyRotorAero
-
-        unsteady = UnsteadyRotorAero(rotor)
-    sim = TurbineSimulation(params, table, wind, generator=generator, controller=controller, unsteady=unsteady,
-                            rotor_radius_m=rotor.radius_m, air_density=rotor.rho)
-    s = sc.scenario
-    sim.initialise(speed_factor=s["initial_speed_factor"], pitch_offset_rad=math.radians(s["initial_pitch_offset_deg"]))
-    return sim
+            values.update({"grid.dip.enabled": True, "grid.dip.start_s": g["dip_start_s"],
+                           "grid.dip.residual_pu": g["dip_retained_pu"], "grid.dip.duration_s": g["dip_duration_s"],
+                           "grid.dip.recovery_s": g["dip_recovery_s"]})
+        electrical = GRID_INTERFACE_SCHEMA.validate(values, source=str(efile))
+    wind = dict(sc.wind)
+    if wind["file"]:
+        wind["file"] = str(sc.resolve(wind["file"]))
+    dur = float(getattr(ctx, "run_duration_s", None) or sc.scenario["duration_s"])
+    mean = float(make_wind(sc, dur).mean_speed())
+    ctx._turbine = Resolved(sc, params, rotor, electrical, wind, mean, dur)
+    return ctx._turbine
 
 
-def make_turbine_wind(p: dict):
-    """wind_field's hub wind: t -> (u, 0, 0) from the resolved scenario's wind model."""
-    from flightwind_ros.turbine.scenario import make_wind
+def _mechanics(r: Resolved) -> dict:
+    return {q.name: r.params[q.name] for q in MECHANICS_SCHEMA.params}
 
-    text = p["turbine_doc.turbine.scenario_yaml"]
-    model = make_wind(scenario_from_text(text), p["turbine_doc.turbine.duration_s"])
 
-    def hub(t: float):
-        return (model.speed(t), 0.0, 0.0)
-    return hub
+def _initial(r: Resolved) -> dict:
+    s = r.scenario.scenario
+    return {"initial.wind_m_s": r.wind_mean_m_s, "initial.speed_factor": s["initial_speed_factor"],
+            "initial.pitch_offset_deg": s["initial_pitch_offset_deg"]}
+
+
+def _rotor(r: Resolved) -> dict:
+    return {f"rotor.{k}": v for k, v in r.rotor.items()}
+
+
+def plant_params(ctx) -> dict:
+    r = resolved(ctx)
+    return {"aero_model": r.scenario.scenario["aero_model"], **_initial(r), **_rotor(r), **_mechanics(r)}
+
+
+def controller_params(ctx) -> dict:
+    r = resolved(ctx)
+    return {**_initial(r), **_rotor(r), **_mechanics(r)}
+
+
+def grid_params(ctx) -> dict:
+    """The generator model's parameters plus the initial steady point's generator speed and torque.
+
+    The point is the one :meth:`TurbineSimulation.initialise` computes (same function, same inputs).
+    """
+    from flightwind_ros.turbine.sim import steady_operating_point
+
+    r = resolved(ctx)
+    p = {**_rotor(r), "rotor_dir": ""}
+    _, table = rotor_model(p)
+    op = steady_operating_point(table, r.params, r.wind_mean_m_s)
+    n = r.params["drivetrain.gearbox_ratio"]
+    w = op.omega_rotor_rad_s * r.scenario.scenario["initial_speed_factor"]
+    out = {"model": r.scenario.scenario["electrical"],
+           "generator_efficiency": r.params["drivetrain.generator_efficiency"],
+           "step_s": r.params["controller.dt_s"], "initial.gen_speed_rad_s": n * w,
+           "initial.gen_torque_nm": op.gen_torque_nm}
+    if r.electrical is not None:
+        out.update(r.electrical)
+    return out
+
+
+def wind_params(ctx) -> dict:
+    r = resolved(ctx)
+    dt = float(r.params["controller.dt_s"])
+    return {"turbine.enabled": True, "turbine.rate_hz": 1.0 / dt, "turbine.plant_dt_s": dt,
+            "turbine.duration_s": r.duration_s, **{f"turbine.wind.{k}": v for k, v in r.wind.items()}}
+
+
+def run_info(ctx) -> dict:
+    """What the analysis needs from the turbine (``systems.turbine.parameters`` of /flightwind/run_info).
+
+    Swept radius R = R_tip cos(precone) (as the BEM model and the batch runner's CP), air density,
+    rated rotor speed (the pitch loop's set point), and with the averaged model the grid code the
+    LVRT judgement uses: ``lvrt.curve_time_s`` / ``lvrt.curve_voltage_pu`` / ``lvrt.response_time_s``.
+    """
+    r = resolved(ctx)
+    rot = r.rotor
+    n = r.params["drivetrain.gearbox_ratio"]
+    out = {"rotor_radius_m": rot["tip_radius_m"] * math.cos(math.radians(rot["precone_deg"])),
+           "tip_radius_m": rot["tip_radius_m"], "hub_radius_m": rot["hub_radius_m"],
+           "precone_deg": rot["precone_deg"], "rho_kg_m3": rot["rho_kg_m3"],
+           "rated_rotor_speed_rpm": r.params["controller.pitch.ref_gen_speed_rad_s"] / n * 30.0 / math.pi,
+           "rated_power_elec_w": r.params["controller.torque.rated_power_mech_w"]
+           * r.params["drivetrain.generator_efficiency"],
+           "gearbox_ratio": n, "electrical": r.scenario.scenario["electrical"],
+           "aero_model": r.scenario.scenario["aero_model"], "wind_model": r.wind["model"],
+           "wind_mean_m_s": r.wind_mean_m_s}
+    if r.electrical is not None:
+        e = r.electrical
+        out.update({k: e[k] for k in e if k.startswith(("lvrt.curve_", "lvrt.response_time_s", "grid.dip."))})
+    return out

@@ -1,8 +1,12 @@
 """grid_interface: DFIG, back-to-back converter, transformer/grid with voltage dips, LVRT.
 
-Wraps the generator model the turbine scenario names: the averaged
-:class:`~flightwind_ros.turbine.grid_interface.GridInterface` (its own electrical sub-steps, kHz)
-or the ideal torque-following generator. One electrical step of ``controller.dt_s`` per
+Wraps the generator model ``model`` names: the averaged
+:class:`~flightwind_ros.turbine.grid_interface.GridInterface` (its own electrical sub-steps, kHz),
+built from the node's ``dfig.*``, ``rsc.*``, ``gsc.*``, ``dc_link.*``, ``chopper.*``, ``crowbar.*``,
+``grid.*`` (incl. the voltage dip ``grid.dip.*``), ``lvrt.*``, ``control.*``, ``sim.*`` parameters
+(:data:`~flightwind_ros.turbine.grid_interface.GRID_INTERFACE_SCHEMA`), or the ideal
+torque-following generator; reset at ``initial.gen_speed_rad_s`` / ``initial.gen_torque_nm`` (the
+steady operating point the turbine nodes start from). One electrical step of ``step_s`` per
 ``/turbine/generator_command`` (the torque demand), with the latest generator speed from
 ``/turbine/shaft``. Publishes ``/grid/measurements`` (JointState as a named vector: names with
 units, values in ``position``; ``torque_em_nm`` drives the turbine plant) and ``/grid/status``.
@@ -14,7 +18,8 @@ import sys
 from sensor_msgs.msg import JointState
 
 from flightwind_ros.core.params import Param, ParamSchema
-from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA, build_simulation
+from flightwind_ros.graph import turbine_resolve as tr
+from flightwind_ros.turbine.grid_interface import GRID_INTERFACE_SCHEMA
 
 from .msg_util import diagnostic, named_vector, ns_from_stamp
 from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
@@ -23,7 +28,7 @@ from .ros_params import merge_schemas
 NODE_SCHEMA = ParamSchema("grid_interface", [
     Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
 ])
-SCHEMA = merge_schemas("grid_interface", [NODE_SCHEMA, TURBINE_NODE_SCHEMA])
+SCHEMA = merge_schemas("grid_interface", [NODE_SCHEMA, tr.GENERATOR_SCHEMA, GRID_INTERFACE_SCHEMA])
 GRID_NAMES = ("v_grid_pu", "v_rms_pu", "p_grid_w", "q_grid_var", "p_stator_w", "q_stator_var", "i_rotor_pu",
               "i_q_pu", "v_dc_v", "crowbar_on", "chopper_on", "lvrt_active", "tripped", "frequency_hz",
               "v_source_pu", "i_converter_pu")
@@ -40,10 +45,9 @@ class GridInterfaceNode(FlightwindNode):
 
     def setup(self) -> None:
         p = self.params
-        sim = build_simulation(p["turbine.scenario_yaml"], p["turbine.duration_s"])
-        self.gen = sim.generator
-        self.dt_s = sim.dt_s
-        self.w_g = sim.drivetrain.state.omega_gen_rad_s
+        self.gen = tr.generator(p)
+        self.dt_s = p["step_s"]
+        self.w_g = p["initial.gen_speed_rad_s"]
         self.t0_ns = None
         self.k = 0
         self.n_status = max(1, int(round(1.0 / (self.dt_s * p["status_rate_hz"]))))

@@ -14,7 +14,11 @@ first message is not lost to DDS discovery; ``start_timeout_s`` bounds the wait.
 
 Statistics: with ``stats_file`` set, the node writes at exit a JSON file with
 its per-topic publish counts, per-timer lateness samples (p50/p99/max), CPU time
-and wall time; ``scripts/bench_graph`` and the tests read them.
+and wall time; ``scripts/bench_graph`` and the tests read them. With
+``latency_trace`` the nodes of the quadrotor loop also store, per trace point,
+the IMU stamp of each sample and the clock time the point was passed
+(:meth:`FlightwindNode.trace`); the bench joins them on the stamp for its
+per-hop breakdown.
 """
 from __future__ import annotations
 
@@ -69,6 +73,8 @@ COMMON_SCHEMA = ParamSchema("node", [
           "recorder; '' = any subscribers)"),
     Param("start_timeout_s", 10.0, "longest wait for min_subscribers before starting anyway", "s",
           min=0.0, max=600.0),
+    Param("latency_trace", False, "record (stamp, clock time) pairs at the quadrotor loop's trace points "
+          "(IMU publish/receive, estimate publish/receive, command publish) into the stats file"),
 ])
 
 
@@ -139,10 +145,12 @@ class FlightwindNode(Node):
         super().__init__(self.NODE_NAME, **kwargs)
         source = params_file_from_args(kwargs.get("cli_args") or sys.argv)
         self.params = declare_schema(self, self.full_schema(), source=source)
+        self.tracing = bool(self.params.get("latency_trace"))
         self.timers_: list[RateTimer] = []
         self.pubs: dict[str, object] = {}
         self.pub_counts: dict[str, int] = {}
         self.started = False
+        self._trace: dict[str, tuple[list[int], list[int]]] | None = None
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         self.setup()
@@ -210,6 +218,15 @@ class FlightwindNode(Node):
         """Header stamp from the node clock."""
         return self.get_clock().now().to_msg()
 
+    def trace(self, point: str, stamp_ns: int, now_ns: int | None = None) -> None:
+        """Record that the sample stamped ``stamp_ns`` passed ``point`` now (only with ``latency_trace``)."""
+        if self._trace is None:
+            self._trace = {}
+        st, at = self._trace.setdefault(point, ([], []))
+        if len(st) < 2_000_000:
+            st.append(stamp_ns)
+            at.append(self.now_ns() if now_ns is None else now_ns)
+
     def _check_gate(self) -> None:
         need = self.params["min_subscribers"]
         who = self.params["gate_node"]
@@ -255,6 +272,8 @@ class FlightwindNode(Node):
                                 "lateness": percentile_summary(t.lateness_ns)} for t in self.timers_},
             "cpu_s": cpu, "wall_s": wall, "cpu_percent": 100.0 * cpu / wall if wall > 0 else None,
             "max_rss_mb": ru.ru_maxrss / 1024.0,
+            **({"trace": {k: {"stamp_ns": v[0], "clock_ns": v[1]} for k, v in self._trace.items()}}
+               if self._trace else {}),
         }
 
     def write_stats(self) -> None:

@@ -88,6 +88,8 @@ class QuadControllerNode(FlightwindNode):
         if self.ref is None or self.v_batt is None:
             return   # not armed before a reference and a battery reading exist
         t_ns = ns_from_stamp(msg.header.stamp)
+        if self.tracing:
+            self.trace("estimate_receive", t_ns)
         if self.t_first_ns is None:
             self.t_first_ns = t_ns
             self.ctrl.reset(self.v_batt)
@@ -103,6 +105,8 @@ class QuadControllerNode(FlightwindNode):
         self.publish("motor_command", cmd)
         if len(self.latency_ns) < 2_000_000:
             self.latency_ns.append(ns_from_stamp(cmd.header.stamp) - t_ns)
+        if self.tracing:
+            self.trace("command_publish", t_ns, ns_from_stamp(cmd.header.stamp))
         self.samples += 1
         if self.samples % self.n_status == 0:
             sat = [u <= 0.0 or u >= 1.0 for u in cmd.effort]

@@ -169,6 +169,8 @@ class QuadPlantNode(FlightwindNode):
             msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = a
             msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = g
             self.publish("imu", msg)
+            if self.tracing:
+                self.trace("imu_publish", t_ns)
         self.ticks += 1
         self._publish_state(t_end_ns)
 

@@ -171,6 +171,8 @@ class QuadSensorsNode(FlightwindNode):
             return
         self.imu_seen = True
         t_ns = ns_from_stamp(msg.header.stamp)
+        if self.tracing:
+            self.trace("imu_receive", t_ns)
         pend = sorted(self.pending)
         before = [it for it in pend if it[0] < t_ns]
         same = [it for it in pend if it[0] == t_ns]
@@ -182,6 +184,8 @@ class QuadSensorsNode(FlightwindNode):
         for it in same:
             self._apply(it)
         self._publish(t_ns)
+        if self.tracing:
+            self.trace("estimate_publish", t_ns)
 
     def _publish(self, t_ns: int) -> None:
         p, v, q, w = self.est.state

@@ -1,8 +1,11 @@
 """turbine_controller: generator-torque law (k·ω² / MPPT table) and gain-scheduled collective pitch PI.
 
 Wraps the core :class:`~flightwind_ros.turbine.controller.TurbineController` (NREL baseline
-order: speed filter, torque law, pitch PI with gain scheduling and rate limit), initialised at
-the scenario's operating point. One sample per ``/turbine/shaft`` message (the sampled
+order: speed filter, torque law, pitch PI with gain scheduling and rate limit), built as the
+batch runner builds it (:func:`~flightwind_ros.turbine.sim.build_controller`: gain design and MPPT
+table from the rotor model) from the node's parameters (``controller.*``, ``drivetrain.*``,
+``pitch_actuator.*``, ``tower.*`` of the turbine schema, ``rotor.*`` of the rotor schema) and
+initialised at the steady operating point of ``initial.wind_m_s``. One sample per ``/turbine/shaft`` message (the sampled
 generator speed), with the latest measured pitch and hub wind (the anemometer, used by the MPPT
 table mode). Publishes ``pitch_command`` (JointState blade_1..3, ``position`` rad) and
 ``generator_command`` (JointState generator, ``effort`` N·m HSS), both reliable, and ``status``.
@@ -17,7 +20,7 @@ from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 
 from flightwind_ros.core.params import Param, ParamSchema
-from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA, build_simulation
+from flightwind_ros.graph import turbine_resolve as tr
 
 from .msg_util import diagnostic
 from .node_base import SENSOR_SUB_QOS, FlightwindNode, run_node
@@ -26,7 +29,8 @@ from .ros_params import merge_schemas
 NODE_SCHEMA = ParamSchema("turbine_controller", [
     Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
 ])
-SCHEMA = merge_schemas("turbine_controller", [NODE_SCHEMA, TURBINE_NODE_SCHEMA])
+SCHEMA = merge_schemas("turbine_controller", [NODE_SCHEMA, tr.INITIAL_SCHEMA, tr.ROTOR_DIR_SCHEMA, tr.rotor_schema(),
+                                              tr.MECHANICS_SCHEMA])
 BLADES = ["blade_1", "blade_2", "blade_3"]
 
 
@@ -42,9 +46,9 @@ class TurbineControllerNode(FlightwindNode):
 
     def setup(self) -> None:
         p = self.params
-        sim = build_simulation(p["turbine.scenario_yaml"], p["turbine.duration_s"])
+        sim = tr.mechanical_simulation(p, controller=True)
         self.ctrl = sim.controller
-        self.wind = sim.wind.speed(0.0)
+        self.wind = p["initial.wind_m_s"]   # until the first /turbine/wind sample
         self.pitch = sim.actuator.mean_pitch_rad
         self.n_status = max(1, int(round(1.0 / (sim.dt_s * p["status_rate_hz"]))))
         self.samples = 0

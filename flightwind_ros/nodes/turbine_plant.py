@@ -1,8 +1,10 @@
 """turbine_plant: rotor aerodynamics, flexible drivetrain, tower fore-aft mode and pitch actuators.
 
 Wraps the turbine core's rotor model (BEM table or unsteady), :class:`TwoMassDrivetrain`,
-:class:`TowerForeAft` and :class:`PitchActuator`, initialised at the scenario's steady
-operating point (:func:`flightwind_ros.graph.turbine_resolve.build_simulation`). Every tick
+:class:`TowerForeAft` and :class:`PitchActuator`, built from the node's parameters (``rotor.*``
+from the rotor schema; ``drivetrain.*``, ``tower.*``, ``pitch_actuator.*``, ``controller.*`` from
+the turbine schema; see :mod:`flightwind_ros.graph.turbine_resolve`) and initialised at the steady
+operating point of ``initial.wind_m_s``, as the batch runner does. Every tick
 (the controller step ``controller.dt_s``, 100 Hz) it computes the aerodynamic torque and
 thrust from the state at the start of the step, the latest hub wind and the mean blade pitch,
 then advances drivetrain, tower and actuators over the step with the latest pitch command and
@@ -20,7 +22,7 @@ from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
 from flightwind_ros.core.params import Param, ParamSchema
-from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA, build_simulation
+from flightwind_ros.graph import turbine_resolve as tr
 
 from .msg_util import diagnostic, stamp_from_ns
 from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
@@ -28,8 +30,11 @@ from .ros_params import merge_schemas
 
 NODE_SCHEMA = ParamSchema("turbine_plant", [
     Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
+    Param("aero_model", "table", "quasi-steady BEM table or the unsteady (dynamic inflow / dynamic stall) model",
+          choices=("table", "unsteady")),
 ])
-SCHEMA = merge_schemas("turbine_plant", [NODE_SCHEMA, TURBINE_NODE_SCHEMA])
+SCHEMA = merge_schemas("turbine_plant", [NODE_SCHEMA, tr.INITIAL_SCHEMA, tr.ROTOR_DIR_SCHEMA, tr.rotor_schema(),
+                                         tr.MECHANICS_SCHEMA])
 BLADES = ["blade_1", "blade_2", "blade_3"]
 
 
@@ -47,21 +52,22 @@ class TurbinePlantNode(FlightwindNode):
 
     def setup(self) -> None:
         p = self.params
-        self.sim = sim = build_simulation(p["turbine.scenario_yaml"], p["turbine.duration_s"])
+        self.sim = sim = tr.mechanical_simulation(p, unsteady=p["aero_model"] == "unsteady")
         self.dt_s = sim.dt_s
         self.n_status = max(1, int(round(1.0 / (self.dt_s * p["status_rate_hz"]))))
-        st = sim.drivetrain.state
-        self.wind = sim.wind.speed(0.0)
+        self.wind = p["initial.wind_m_s"]   # until the first /turbine/wind sample
         self.pitch_cmd = sim.controller.output.pitch_command_rad
         self.t_gen = sim.controller.output.torque_command_nm
-        self.q_aero, self.thrust = self._aero()
+        # the t = 0 message: the quasi-steady table (an unsteady model's state advances once per step only)
+        self.q_aero, self.thrust = sim.aero.torque_thrust(sim.tower.relative_wind(self.wind),
+                                                          sim.drivetrain.state.omega_rotor_rad_s,
+                                                          sim.actuator.mean_pitch_rad)
         self.k = 0
         for t in self.PUBLICATIONS:
             self.publisher(t)
         self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
         self.create_subscription(JointState, "pitch_command", self._on_pitch, COMMAND_QOS)
         self.create_subscription(JointState, "/grid/measurements", self._on_grid, SENSOR_SUB_QOS)
-        del st
 
     def _aero(self):
         sim = self.sim

@@ -4,9 +4,10 @@ Quadrotor side: the core scenario's wind model (``none | constant | step | dryde
 :func:`flightwind_ros.quad.sim.make_wind`), sampled at ``quad.rate_hz`` at the vehicle's
 latest true position and published on ``/quad/wind`` (world ENU, m/s), held by the
 plant between samples as the batch runner does. Turbine side: the turbine scenario's
-hub-height wind (Kaimal/IEC turbulence, gusts, steps: :mod:`flightwind_ros.graph.turbine_resolve`
-builds it with the turbine core's own factory) on ``/turbine/wind`` (x = downwind) at
-``turbine.rate_hz``. Both models draw from ``seed`` (the quadrotor's) and ``turbine.seed``.
+hub-height wind from ``turbine.wind.*`` (the turbine scenario's wind schema: steady, step, IEC EOG,
+Kaimal/IEC turbulence, measured CSV; built by the turbine core's own factory
+:func:`flightwind_ros.turbine.scenario.make_wind`) on ``/turbine/wind`` (x = downwind) at
+``turbine.rate_hz``. The models draw from ``seed`` (the quadrotor's) and ``turbine.wind.seed``.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 
 from flightwind_ros.core.params import Param, ParamSchema, subtree
+from flightwind_ros.graph.turbine_resolve import turbine_wind_schema
 from flightwind_ros.quad.scenario import WIND_SCHEMA
 
 from .msg_util import stamp_from_ns
@@ -26,15 +28,12 @@ NODE_SCHEMA = ParamSchema("wind_field", [
     Param("seed", 0, "seed of the quadrotor's turbulence", min=0),
     Param("quad.enabled", True, "publish /quad/wind"),
     Param("turbine.enabled", False, "publish /turbine/wind"),
-    Param("turbine.seed", 0, "seed of the turbine's turbulence", min=0),
     Param("turbine.rate_hz", 100.0, "hub wind rate", "Hz", min=0.1, max=2000.0),
     Param("turbine.plant_dt_s", 0.01, "turbine step: sample times are integer multiples of it", "s",
           min=1e-5, max=1.0),
-    Param("turbine.scenario_file", "", "turbine core scenario the wind section comes from (resolved copy)"),
 ])
-from flightwind_ros.graph.turbine_resolve import TURBINE_NODE_SCHEMA  # noqa: E402
-
-SCHEMA = merge_schemas("wind_field", {"": NODE_SCHEMA, "quad": WIND_SCHEMA, "turbine_doc": TURBINE_NODE_SCHEMA})
+SCHEMA = merge_schemas("wind_field", [merge_schemas("wind_field", {"": NODE_SCHEMA, "quad": WIND_SCHEMA}),
+                                      turbine_wind_schema()])
 
 
 class WindFieldNode(FlightwindNode):
