@@ -99,7 +99,8 @@ def analyze_loaded(bag: BagData, out_dir: str | Path, title: str | None = None) 
         figs = grid_analysis.figures(sig, m, fig_dir)
         result["grid"] = m
         criteria += c
-        sections.append({"title": "Grid interface and LVRT", "metrics": m, "criteria": c, "figures": figs})
+        sections.append({"title": "Grid interface and LVRT", "metrics": m, "criteria": c, "figures": figs,
+                         "html": grid_analysis.html(m)})
         series["grid"] = sig
     tim = timing.bag_timing(bag)
     result["timing"] = tim

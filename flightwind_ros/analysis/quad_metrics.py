@@ -83,8 +83,68 @@ def tilt_deg(q) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(bzz, -1, 1)))
 
 
-def attitude_oscillation_deg(t, q, t_start_s: float = 0.0) -> dict:
-    """Half peak-to-peak of roll and pitch (deg) from ``t_start_s``: the oscillation amplitude about the mean."""
+#: Corner (Hz) of the high-pass that separates the attitude's oscillation from what the position loop commands.
+#: The default cascade's outer (position) loop has a 2.86 rad/s (0.46 Hz) bandwidth and crosses over at
+#: 5.2 rad/s; the attitude loop crosses over at 10.2 rad/s (1.6 Hz) with a 17 rad/s (2.7 Hz) bandwidth.
+#: 1 Hz (6.3 rad/s) lies between them (the geometric mean of the two bandwidths is 7 rad/s).
+OSCILLATION_HIGHPASS_HZ = 1.0
+OSCILLATION_FILTER_ORDER = 4
+
+
+def highpass_deg(t, angle_deg, highpass_hz: float = OSCILLATION_HIGHPASS_HZ) -> np.ndarray:
+    """Zero-phase high-pass of an angle series (deg): the part of the attitude faster than ``highpass_hz``.
+
+    Butterworth of order :data:`OSCILLATION_FILTER_ORDER` (scipy ``butter``, second-order sections) run
+    forward and backward (``sosfiltfilt``: magnitude squared, no phase shift, so peaks stay in place), with
+    odd extension over three corner periods at both ends so a ramp or an offset at the record's edges does
+    not ring. The angle is unwrapped first. Non-uniform stamps (a recorded bag) are resampled by linear
+    interpolation on the median step and the result is interpolated back. Returns NaN everywhere when the
+    corner is not below 0.45 × the sample rate (the record cannot resolve it) or there are < 3 samples.
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    t = np.asarray(t, float)
+    a = np.degrees(np.unwrap(np.radians(np.asarray(angle_deg, float))))
+    n = len(t)
+    if n < 3:
+        return np.full(n, np.nan)
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0 or highpass_hz >= 0.45 / dt:
+        return np.full(n, np.nan)
+    uniform = np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-9)
+    tg = t if uniform else t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
+    ag = a if uniform else np.interp(tg, t, a)
+    sos = butter(OSCILLATION_FILTER_ORDER, highpass_hz, btype="highpass", fs=1.0 / dt, output="sos")
+    pad = min(len(ag) - 1, int(np.ceil(3.0 / (highpass_hz * dt))))
+    y = sosfiltfilt(sos, ag, padtype="odd", padlen=pad)
+    return y if uniform else np.interp(t, tg, y)
+
+
+def attitude_oscillation_deg(t, q, t_start_s: float = 0.0, highpass_hz: float = OSCILLATION_HIGHPASS_HZ) -> dict:
+    """Oscillation of roll and pitch about their commanded (slowly varying) values, deg, from ``t_start_s``.
+
+    Half peak-to-peak of the angle high-passed above ``highpass_hz`` (:func:`highpass_deg`, filtered over the
+    whole record, then windowed). The commanded bank of a manoeuvre and a steady lean into the wind change at
+    or below the position loop's bandwidth and are removed; what the attitude loop does on its own (ringing,
+    limit cycles, gust response near its crossover) is kept. The high-pass is used instead of "angle minus
+    commanded angle" because the metric must be computable from a recorded bag too, and the bags carry the
+    attitude but not the attitude command. The absolute excursion (half peak-to-peak of the angle itself,
+    bank included) is :func:`attitude_excursion_deg`.
+    """
+    m = _window(t, t_start_s)
+    if not np.any(m):
+        return {"roll": float("nan"), "pitch": float("nan")}
+    e = euler_deg(np.asarray(q, float))
+    out = {}
+    for i, name in enumerate(("roll", "pitch")):
+        h = highpass_deg(t, e[:, i], highpass_hz)[m]
+        out[name] = float(0.5 * np.ptp(h)) if np.all(np.isfinite(h)) else float("nan")
+    return out
+
+
+def attitude_excursion_deg(t, q, t_start_s: float = 0.0) -> dict:
+    """Half peak-to-peak of roll and pitch themselves (deg) from ``t_start_s``: commanded bank and lean included
+    (what ``attitude_oscillation_deg`` reported before it was defined about the command)."""
     m = _window(t, t_start_s)
     if not np.any(m):
         return {"roll": float("nan"), "pitch": float("nan")}
@@ -142,21 +202,28 @@ def battery_figures(t, voltage_v, current_a, soc) -> dict:
 
 
 def disturbance_verdict(t, z_m, z_ref_m, q, t_onset_s: float, z_limit_m: float = 0.3,
-                        roll_limit_deg: float = 5.0) -> dict:
+                        roll_limit_deg: float = 5.0, highpass_hz: float = OSCILLATION_HIGHPASS_HZ) -> dict:
     """The seed's disturbance test: after the onset, |z error| must stay below ``z_limit_m`` (else
-    "altitude loop gain too low") and the roll oscillation below ``roll_limit_deg`` (else
-    "attitude loop bandwidth too low"). Returns figures, ``pass`` and the reasons."""
+    "altitude loop gain too low") and the roll oscillation (about the commanded roll, see
+    :func:`attitude_oscillation_deg`) below ``roll_limit_deg`` (else "attitude loop bandwidth too low").
+    Returns figures, ``pass`` and the reasons."""
     m = _window(t, t_onset_s)
     if not np.any(m):
         return {"pass": False, "reasons": [f"no samples after the disturbance onset t = {t_onset_s} s"]}
     ez = float(np.max(np.abs(np.asarray(z_m, float)[m] - np.asarray(z_ref_m, float)[m])))
-    e = euler_deg(np.asarray(q, float)[m])
-    roll_osc = float(0.5 * np.ptp(e[:, 0]))
+    e_all = euler_deg(np.asarray(q, float))
+    e = e_all[m]
+    roll_osc = float(0.5 * np.ptp(highpass_deg(t, e_all[:, 0], highpass_hz)[m]))
+    if not math.isfinite(roll_osc):
+        roll_osc = float("nan")
     roll_max = float(np.max(np.abs(e[:, 0])))
-    ok = ez < z_limit_m and roll_osc < roll_limit_deg
+    ok = bool(ez < z_limit_m and roll_osc < roll_limit_deg)
     reasons = []
     if ez >= z_limit_m:
         reasons.append(f"altitude error {ez:.3f} m >= {z_limit_m} m: altitude loop gain too low (seed)")
+    if not math.isfinite(roll_osc):
+        reasons.append(f"roll oscillation cannot be resolved: the {highpass_hz:g} Hz high-pass needs a record "
+                       "sampled faster than 2.2x that")
     if roll_osc >= roll_limit_deg:
         reasons.append(f"roll oscillation {roll_osc:.2f} deg >= {roll_limit_deg} deg: attitude loop bandwidth "
                        "too low (seed)")
@@ -165,6 +232,7 @@ def disturbance_verdict(t, z_m, z_ref_m, q, t_onset_s: float, z_limit_m: float =
                        f"{roll_limit_deg} deg")
     return {"pass": ok,
             "z_error_max_m": ez, "roll_oscillation_deg": roll_osc, "roll_max_deg": roll_max,
+            "roll_excursion_deg": float(0.5 * np.ptp(e[:, 0])), "oscillation_highpass_hz": float(highpass_hz),
             "z_limit_m": z_limit_m, "roll_limit_deg": roll_limit_deg, "onset_s": t_onset_s, "reasons": reasons}
 
 
@@ -190,7 +258,10 @@ def compute_metrics(data: Mapping, scenario: Mapping | None = None, trajectory=N
     out = {"samples": int(len(t))}
     out.update(tracking_errors(t, pos, ref, t0))
     out["max_tilt_deg"] = float(tilt_deg(q).max())
-    out["attitude_oscillation_deg"] = attitude_oscillation_deg(t, q, t0)
+    hp = float(sc.get("oscillation_highpass_hz", OSCILLATION_HIGHPASS_HZ))
+    out["attitude_oscillation_deg"] = attitude_oscillation_deg(t, q, t0, hp)
+    out["attitude_oscillation_highpass_hz"] = hp
+    out["attitude_excursion_deg"] = attitude_excursion_deg(t, q, t0)
     est = estimator_errors(t, pos, _cols(data, ("est_x_m", "est_y_m", "est_z_m")),
                            _cols(data, ("vx_m_s", "vy_m_s", "vz_m_s")),
                            _cols(data, ("est_vx_m_s", "est_vy_m_s", "est_vz_m_s")), q,
@@ -211,5 +282,5 @@ def compute_metrics(data: Mapping, scenario: Mapping | None = None, trajectory=N
     if onset >= 0:
         out["disturbance"] = disturbance_verdict(t, pos[:, 2], ref[:, 2], q, onset,
                                                  float(sc.get("pass_z_error_m", 0.3)),
-                                                 float(sc.get("pass_roll_oscillation_deg", 5.0)))
+                                                 float(sc.get("pass_roll_oscillation_deg", 5.0)), hp)
     return out

@@ -51,7 +51,8 @@ FILE_LINKS = ("rotor_file", "electrical_file")
 def _mechanics_schema() -> ParamSchema:
     from flightwind_ros.turbine.turbine_params import TURBINE_SCHEMA
 
-    return ParamSchema("turbine mechanics and controller", [p for p in TURBINE_SCHEMA.params if p.name not in FILE_LINKS],
+    return ParamSchema("turbine mechanics and controller",
+                       [p for p in TURBINE_SCHEMA.params if p.name not in FILE_LINKS],
                        TURBINE_SCHEMA.checks)
 
 
@@ -162,10 +163,10 @@ GENERATOR_SCHEMA = ParamSchema("generator", [
           "(the turbine file's drivetrain.generator_efficiency)", "-", min=0.5, max=1.0),
     Param("step_s", 0.01, "electrical step per generator command: the turbine controller's controller.dt_s", "s",
           min=1e-4, max=1.0),
-    Param("initial.gen_speed_rad_s", 122.9096, "generator speed of the initial steady operating point (HSS)", "rad/s",
-          min=0.0, max=1000.0),
-    Param("initial.gen_torque_nm", 43093.55, "generator torque of the initial steady operating point (HSS)", "N·m",
-          min=-1e7, max=1e7),
+    Param("initial.gen_speed_rad_s", 122.9096, "generator speed of the initial steady operating point "
+          "(HSS; default: the NREL 5-MW rated point)", "rad/s", min=0.0, max=1000.0),
+    Param("initial.gen_torque_nm", 43093.55, "generator torque of the initial steady operating point "
+          "(HSS; default: the NREL 5-MW rated torque)", "N·m", min=-1e7, max=1e7),
 ])
 
 

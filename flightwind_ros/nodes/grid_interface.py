@@ -60,6 +60,8 @@ class GridInterfaceNode(FlightwindNode):
         self.w_g = msg.velocity[list(msg.name).index("generator")]
 
     def _on_command(self, msg: JointState) -> None:
+        if not self.started:
+            return   # start-up gate still closed: the recorder may not hear our measurements yet
         t_ns = ns_from_stamp(msg.header.stamp)
         if self.t0_ns is None:
             self.t0_ns = t_ns

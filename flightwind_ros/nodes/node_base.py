@@ -22,6 +22,7 @@ per-hop breakdown.
 """
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import os
@@ -48,6 +49,11 @@ STREAM_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 #: Subscribers of sensor streams: best effort, shallow (newest sample wins).
 SENSOR_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
                             reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+#: Subscribers that act on the newest sample only (a controller's state input, like a flight stack's
+#: latest-value topic): best effort, depth 1, so after a stall the stale samples are overwritten, not
+#: worked through one by one.
+NEWEST_ONLY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 #: Subscribers that must see every sample of a stream (the estimator integrates each IMU sample):
 #: reliable (the publishers are) with a queue that rides out a ~200 ms stall at 250 Hz. Measured with
 #: best effort under load: 2-3 % of the IMU samples never reached the estimator.
@@ -100,6 +106,8 @@ class RateTimer:
         self.callback = callback
         self.calls = 0
         self.lateness_ns: list[int] = []
+        #: clock time the present call was due (its grid time: now minus its lateness)
+        self.nominal_ns = 0
         self._clock = node.get_clock()
         self._t0 = self._clock.now().nanoseconds
         self.timer = node.create_timer(self.period_ns * 1e-9, self._fire)
@@ -112,10 +120,41 @@ class RateTimer:
     def _fire(self) -> None:
         now = self._clock.now().nanoseconds
         k = (now - self._t0) // self.period_ns
+        self.nominal_ns = self._t0 + k * self.period_ns
         if len(self.lateness_ns) < 2_000_000:
-            self.lateness_ns.append(now - (self._t0 + k * self.period_ns))
+            self.lateness_ns.append(now - self.nominal_ns)
         self.calls += 1
         self.callback()
+
+
+class GcWatch:
+    """Durations of the garbage collector's pauses (per generation) since :meth:`reset`."""
+
+    def __init__(self):
+        self.pauses_ns: dict[int, list[int]] = {0: [], 1: [], 2: []}
+        self._t = 0
+        if self._cb not in gc.callbacks:
+            gc.callbacks.append(self._cb)
+
+    def reset(self) -> None:
+        for v in self.pauses_ns.values():
+            v.clear()
+
+    def _cb(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t = time.perf_counter_ns()
+        else:
+            lst = self.pauses_ns[info["generation"]]
+            if len(lst) < 100_000:
+                lst.append(time.perf_counter_ns() - self._t)
+
+    def summary(self) -> dict:
+        return {f"gen{g}": {"count": len(v), "total_ms": sum(v) * 1e-6, "max_ms": max(v) * 1e-6 if v else 0.0}
+                for g, v in self.pauses_ns.items()}
+
+
+#: one per process (the lockstep container composes several nodes in one)
+GC_WATCH = GcWatch()
 
 
 class FlightwindNode(Node):
@@ -151,6 +190,7 @@ class FlightwindNode(Node):
         self.pub_counts: dict[str, int] = {}
         self.started = False
         self._trace: dict[str, tuple[list[int], list[int]]] | None = None
+        self.gc_watch = GC_WATCH
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         self.setup()
@@ -185,6 +225,10 @@ class FlightwindNode(Node):
 
     def finish(self) -> None:
         """Release resources at shutdown (close files); called before the node is destroyed."""
+
+    def warm_up(self) -> None:
+        """Run the hot path once on throwaway copies before the timers start (load compiled kernels,
+        first-call imports), so the first real samples do not pay for it; override in hot nodes."""
 
     # ------------------------------------------------------------------ helpers
     def publisher(self, topic: str):
@@ -246,8 +290,18 @@ class FlightwindNode(Node):
     def _begin(self) -> None:
         if not self.started:
             self.started = True
+            t0 = time.perf_counter()
+            self.warm_up()
+            warm_s = time.perf_counter() - t0
+            # Everything built so far (modules, core objects, kernels) lives to the end: move it out of
+            # the collector's reach, so a full collection scans only what the loop allocates (measured:
+            # a gen-2 collection over the start-up heap paused a node for ~60 ms).
+            gc.collect()
+            gc.freeze()
+            self.gc_watch.reset()
             self.start()
-            self.get_logger().info(STARTED_MARK)
+            self.get_logger().info(f"{STARTED_MARK} (warm-up {1e3 * warm_s:.0f} ms, "
+                                   f"{gc.get_freeze_count()} objects frozen)")
 
     def flush_publishers(self, timeout_s: float = 1.0) -> None:
         """Wait until reliable subscribers acknowledged the last messages (the recorder gets the final ones)."""
@@ -272,6 +326,7 @@ class FlightwindNode(Node):
                                 "lateness": percentile_summary(t.lateness_ns)} for t in self.timers_},
             "cpu_s": cpu, "wall_s": wall, "cpu_percent": 100.0 * cpu / wall if wall > 0 else None,
             "max_rss_mb": ru.ru_maxrss / 1024.0,
+            "gc": self.gc_watch.summary(),
             **({"trace": {k: {"stamp_ns": v[0], "clock_ns": v[1]} for k, v in self._trace.items()}}
                if self._trace else {}),
         }

@@ -23,7 +23,7 @@ from flightwind_ros.quad.controller import CONTROLLER_SCHEMA
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
 from .msg_util import diagnostic, ns_from_stamp
-from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, percentile_summary, run_node
+from .node_base import COMMAND_QOS, NEWEST_ONLY_QOS, SENSOR_SUB_QOS, FlightwindNode, percentile_summary, run_node
 from .quad_sensors import odometry_world_velocity
 from .ros_params import merge_schemas
 
@@ -68,7 +68,22 @@ class QuadControllerNode(FlightwindNode):
         # battery and reference before the trigger: under lockstep the executor serves them first
         self.create_subscription(BatteryState, "battery", self._on_battery, SENSOR_SUB_QOS)
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, SENSOR_SUB_QOS)
-        self.create_subscription(Odometry, p["state_source"], self._on_state, SENSOR_SUB_QOS)
+        # the trigger: the newest state only (a stale one is overwritten, not worked off after a stall)
+        self.create_subscription(Odometry, p["state_source"], self._on_state, NEWEST_ONLY_QOS)
+
+    def warm_up(self) -> None:
+        """Two samples (position + attitude loop) on a copy of the controller: loads its kernels."""
+        import copy
+
+        from flightwind_ros.quad.fast_loop import warm_up
+
+        warm_up()
+        c = copy.deepcopy(self.ctrl)
+        v = c.vehicle.nominal_voltage_v
+        c.reset(v)
+        ref = self.Reference((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+        for k in range(2 * c.n_pos):
+            c.step(k * 0.004, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), ref, v)
 
     def _on_battery(self, msg: BatteryState) -> None:
         self.v_batt = float(msg.voltage)

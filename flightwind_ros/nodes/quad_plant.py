@@ -107,10 +107,30 @@ class QuadPlantNode(FlightwindNode):
         self._imu.header.frame_id = "base_link"
         self._imu.orientation_covariance[0] = -1.0
 
+    def warm_up(self) -> None:
+        """One simulated second of hover on copies of the plant and sensors: loads every kernel and
+        reaches the first GPS fix, baro and mag sample, so the first real ticks pay for none of it."""
+        import copy
+
+        from flightwind_ros.quad.fast_loop import warm_up
+
+        warm_up()
+        plant, sensors = copy.deepcopy(self.plant), copy.deepcopy(self.sensors)
+        seen = set()
+        for _ in range(int(round(1.0 / self.dt_s))):
+            plant.step([0.5, 0.5, 0.5, 0.5], (0.0, 0.0, 0.0))
+            m = sensors.update(plant)
+            seen.update(k for k, v in (("gps", m.gps), ("baro", m.baro_pressure_pa), ("mag", m.mag_t),
+                                       ("imu", m.imu)) if v is not None and (k != "gps" or v))
+            if len(seen) == 4:
+                break
+        plant._outputs()
+        plant.rotor_thrust_n()
+
     def start(self) -> None:
         self.t0_ns = self.now_ns()
         self._publish_state(self.t0_ns, force=True)
-        self.rate_timer("physics", self.params["tick_rate_hz"], self._tick)
+        self.timer = self.rate_timer("physics", self.params["tick_rate_hz"], self._tick)
 
     # ------------------------------------------------------------------ inputs
     def _on_command(self, msg: JointState) -> None:
@@ -126,7 +146,10 @@ class QuadPlantNode(FlightwindNode):
     def _tick(self) -> None:
         now = self.now_ns()
         if not self.commanded and self.params["wait_for_command"]:
-            # no controller yet: the vehicle's time stands still; keep offering the state to align on
+            # no controller yet: the vehicle's time stands still; keep offering the state to align on.
+            # The time grid is the timer's (when the tick was due, not when it ran): a sample is never
+            # stamped later than it is published.
+            now = self.timer.nominal_ns
             self.t0_ns = now
             self._waiting += 1
             if self._waiting % self.n_odom == 0:

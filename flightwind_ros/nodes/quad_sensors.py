@@ -109,6 +109,26 @@ class QuadSensorsNode(FlightwindNode):
         self.create_subscription(MagneticField, "mag", self._on_mag, SENSOR_QUEUE_QOS)
         self.create_subscription(Imu, "imu", self._on_imu, SENSOR_QUEUE_QOS)
 
+    def warm_up(self) -> None:
+        """Every estimator update once on a copy (IMU, GPS, baro, mag) and one message conversion: loads
+        the compiled kernels before the first real IMU sample (measured: ~150 ms on the first one)."""
+        import copy
+
+        from flightwind_ros.quad.fast_loop import warm_up
+
+        warm_up()
+        est = copy.deepcopy(self.est)
+        est.reset(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+        for k in range(1, 4):
+            est.update_imu(k * self.dt_s, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0])
+        enu = self.frame.to_enu(*self.frame.to_geodetic((0.0, 0.0, 0.0)))
+        est.update_gps(SimpleNamespace(t_measured_s=2 * self.dt_s, position_enu_m=enu,
+                                       velocity_enu_m_s=(0.0, 0.0, 0.0)))
+        est.update_baro(self._alt(self._p0, self._p0, self._t0k))
+        est.update_mag([2e-5, 0.0, -4e-5])
+        p, v, q, w = est.state
+        fill_odometry(Odometry(), p, v, q, w)
+
     # ------------------------------------------------------------------ helpers
     def _t(self, t_ns: int) -> float:
         return step_time(t_ns - self.origin_ns, self.dt_s)[1]

@@ -5,8 +5,8 @@ order: speed filter, torque law, pitch PI with gain scheduling and rate limit), 
 batch runner builds it (:func:`~flightwind_ros.turbine.sim.build_controller`: gain design and MPPT
 table from the rotor model) from the node's parameters (``controller.*``, ``drivetrain.*``,
 ``pitch_actuator.*``, ``tower.*`` of the turbine schema, ``rotor.*`` of the rotor schema) and
-initialised at the steady operating point of ``initial.wind_m_s``. One sample per ``/turbine/shaft`` message (the sampled
-generator speed), with the latest measured pitch and hub wind (the anemometer, used by the MPPT
+initialised at the steady operating point of ``initial.wind_m_s``. One sample per
+``/turbine/shaft`` message (the sampled generator speed), with the latest measured pitch and hub wind (the anemometer, used by the MPPT
 table mode). Publishes ``pitch_command`` (JointState blade_1..3, ``position`` rad) and
 ``generator_command`` (JointState generator, ``effort`` N·m HSS), both reliable, and ``status``.
 LVRT reactive support is decided inside the grid interface (its converter controller).
@@ -67,6 +67,8 @@ class TurbineControllerNode(FlightwindNode):
             self.pitch = sum(msg.position) / len(msg.position)
 
     def _on_shaft(self, msg: JointState) -> None:
+        if not self.started:
+            return   # start-up gate still closed: the recorder may not hear our commands yet
         w_g = msg.velocity[list(msg.name).index("generator")]
         out = self.ctrl.step(w_g, self.pitch, self.wind)
         stamp = msg.header.stamp if self.get_clock().ros_time_is_active else self.stamp()

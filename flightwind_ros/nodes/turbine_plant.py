@@ -10,6 +10,11 @@ thrust from the state at the start of the step, the latest hub wind and the mean
 then advances drivetrain, tower and actuators over the step with the latest pitch command and
 the generator's electromagnetic torque held (the batch runner's step, in the same order).
 
+With ``wait_for_command`` (default) the physics holds until the first pitch command, re-offering the
+start state every tick, as a turbine waits for its controller to boot (real time: the controller
+and grid interface act only once their start-up gate has opened, so the recorder hears everything
+they publish; in lockstep the first command comes within the first instant, so nothing waits).
+
 Publishes ``/turbine/shaft``, ``blade_pitch``, ``rotor_loads``, ``tower_loads``, ``status``;
 subscribes ``wind``, ``pitch_command`` and ``/grid/measurements`` (``torque_em_nm``).
 """
@@ -30,6 +35,8 @@ from .ros_params import merge_schemas
 
 NODE_SCHEMA = ParamSchema("turbine_plant", [
     Param("status_rate_hz", 2.0, "diagnostics rate", "Hz", min=0.1, max=100.0),
+    Param("wait_for_command", True, "hold the physics (time stands still, the start state offered every tick) "
+          "until the first pitch command, so the run starts under control"),
     Param("aero_model", "table", "quasi-steady BEM table or the unsteady (dynamic inflow / dynamic stall) model",
           choices=("table", "unsteady")),
 ])
@@ -63,6 +70,7 @@ class TurbinePlantNode(FlightwindNode):
                                                           sim.drivetrain.state.omega_rotor_rad_s,
                                                           sim.actuator.mean_pitch_rad)
         self.k = 0
+        self.commanded = False
         for t in self.PUBLICATIONS:
             self.publisher(t)
         self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
@@ -89,6 +97,7 @@ class TurbinePlantNode(FlightwindNode):
     def _on_pitch(self, msg: JointState) -> None:
         if msg.position:
             self.pitch_cmd = msg.position[0]   # collective: every blade gets the same demand
+            self.commanded = True
 
     def _on_grid(self, msg: JointState) -> None:
         try:
@@ -97,6 +106,11 @@ class TurbinePlantNode(FlightwindNode):
             pass
 
     def _tick(self) -> None:
+        if not self.commanded and self.params["wait_for_command"]:
+            # no controller yet (real time: still starting): time stands still, keep offering the start state
+            self.t0_ns = self.now_ns()
+            self._publish(self.t0_ns, status=False)
+            return
         period_ns = int(round(self.dt_s * 1e9))
         due = (self.now_ns() - self.t0_ns) // period_ns
         while self.k < due:
@@ -110,7 +124,7 @@ class TurbinePlantNode(FlightwindNode):
             self.k += 1
             self._publish(self.t0_ns + self.k * period_ns)
 
-    def _publish(self, t_ns: int) -> None:
+    def _publish(self, t_ns: int, status: bool = True) -> None:
         sim = self.sim
         st = sim.drivetrain.state
         stamp = stamp_from_ns(t_ns)
@@ -138,7 +152,7 @@ class TurbinePlantNode(FlightwindNode):
         tl.wrench.torque.y = float(sim.tower.base_moment_nm())
         tl.wrench.force.x = float(self.thrust)
         self.publish("tower_loads", tl)
-        if self.k % self.n_status == 0:
+        if status and self.k % self.n_status == 0:
             self.publish("status", diagnostic("turbine_plant", 0, "ok", {
                 "rotor_rpm": st.omega_rotor_rad_s * 30.0 / math.pi, "pitch_deg": math.degrees(sim.actuator.mean_pitch_rad),
                 "power_aero_w": self.q_aero * st.omega_rotor_rad_s, "tower_top_m": sim.tower.x_m}, stamp))

@@ -20,8 +20,15 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from flightwind_ros.core.params import ConfigError, Param, ParamSchema, flatten, read_yaml
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail, flatten, read_yaml
 from flightwind_ros.core.paths import config_path, resolve
+
+def _check_time_windows(v: dict) -> None:
+    """The metric and disturbance windows must start inside the run (else no sample is ever judged)."""
+    for key in ("metrics_start_s", "disturbance_time_s"):
+        if v[key] >= v["duration_s"]:
+            fail(key, v[key], f"must be before the end of the run, scenario.duration_s = {v['duration_s']!r} s")
+
 
 SCENARIO_SCHEMA = ParamSchema("scenario", [
     Param("name", "quad", "scenario name (reports, output folder)"),
@@ -36,7 +43,11 @@ SCENARIO_SCHEMA = ParamSchema("scenario", [
     Param("pass_z_error_m", 0.3, "seed criterion: altitude error after the disturbance below this", "m",
           min=0.0),
     Param("pass_roll_oscillation_deg", 5.0, "seed criterion: roll oscillation below this", "deg", min=0.0),
-])
+    Param("oscillation_highpass_hz", 1.0,
+          "corner of the zero-phase high-pass that separates attitude oscillation from commanded bank and steady "
+          "lean (between the outer- and inner-loop bandwidths, see analysis.quad_metrics)", "Hz",
+          min=0.01, max=100.0),
+], checks=(_check_time_windows,))
 
 VEHICLE_SECTION_SCHEMA = ParamSchema("vehicle", [
     Param("file", "vehicles/f450.yaml", "vehicle parameter file (ros__parameters)"),

@@ -69,6 +69,46 @@ def make_wind(p: Mapping, seed: int):
     return DrydenWind(p["velocity_m_s"], p["w20_m_s"], p["sample_dt_s"], seed)
 
 
+RTF_NOTE = ("real_time_factor = simulated s / wall s of the simulation loop only (after the numba kernels are "
+            "loaded: fast_loop.warm_up runs before the timer); real_time_factor_wall = simulated s / (setup_s + "
+            "kernel_load_s + wall_time_s + metrics_s): scenario/vehicle/controller loading, LQR design and "
+            "bandwidth check, trajectory build, the kernels' cache load (or first compile) and the metrics — what "
+            "one `flightwind sim quad` costs; neither counts interpreter start-up and package imports")
+
+
+def check_duration(duration_s, log_rate_hz: float = 100.0, key: str = "--duration", source: str | None = None) -> float:
+    """A run length (s) as a float, or ConfigError naming it: finite, positive, at most 36000 s, and at least
+    two samples of the log (the metrics need two rows)."""
+    from flightwind_ros.quad.scenario import SCENARIO_SCHEMA
+
+    hi = SCENARIO_SCHEMA["duration_s"].max
+    lo = 2.0 / float(log_rate_hz)
+    try:
+        d = float(duration_s)
+    except (TypeError, ValueError):
+        raise ConfigError(key, duration_s, f"expected a number of simulated seconds in [{lo:g}, {hi:g}]",
+                          source) from None
+    if not math.isfinite(d) or d < lo - 1e-12 or d > hi:
+        raise ConfigError(key, duration_s, f"expected a finite number of simulated seconds in [{lo:g}, {hi:g}] "
+                          f"(at least two samples of the {log_rate_hz:g} Hz log)", source)
+    return d
+
+
+def check_output_dir(out_dir, key: str = "--out") -> str:
+    """Create ``out_dir`` (if needed) and check it is a writable directory, before a run spends time on it."""
+    path = os.fspath(out_dir)
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = os.path.join(path, f".flightwind-write-test-{os.getpid()}")
+        with open(probe, "w", encoding="utf-8"):
+            pass
+        os.remove(probe)
+    except OSError as err:
+        why = err.strerror or type(err).__name__
+        raise ConfigError(key, path, f"expected a directory that can be created and written ({why})") from None
+    return path
+
+
 @dataclass
 class SimResult:
     """Recorded time series (``data[column]`` arrays), metrics and run facts."""
@@ -101,6 +141,7 @@ class QuadSim:
                  estimator_enabled: bool | None = None, engine: str | None = None):
         from flightwind_ros.quad.jit import check_engine
 
+        t_setup0 = time.perf_counter()
         self.engine = engine = check_engine(engine)
         self.scenario = sc = scenario
         src = sc.path
@@ -130,13 +171,25 @@ class QuadSim:
         self.sensors = SensorSuite(veh, seed, dt, engine=engine)
         self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu, engine=engine)
         self.max_thrust_accel_m_s2 = max_thrust
+        #: seconds spent building this object (added to the first run's real_time_factor_wall); a caller that
+        #: also loaded the scenario file adds its time here (see run_scenario)
+        self.setup_s = time.perf_counter() - t_setup0
+        self._setup_pending = True
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> SimResult:
         """Simulate; returns the time series and metrics."""
         from flightwind_ros.analysis.quad_metrics import compute_metrics
 
+        t_run0 = time.perf_counter()
         sc = self.scenario
-        dur = sc.scenario["duration_s"] if duration_s is None else float(duration_s)
+        if duration_s is None:
+            dur = sc.scenario["duration_s"]
+        else:
+            dur = check_duration(duration_s, sc.scenario["log_rate_hz"])
+            for key in ("metrics_start_s", "disturbance_time_s"):
+                if sc.scenario[key] >= dur:
+                    raise ConfigError("--duration", duration_s, f"the run must outlast scenario.{key} = "
+                                      f"{sc.scenario[key]!r} s (the window it starts)", sc.path)
         dt = self.dt_s
         veh = self.vehicle
         ctrl = self.controller
@@ -179,10 +232,12 @@ class QuadSim:
                    refs=refs, use_est=use_est, stop_reserve=stop_reserve, reserve=reserve, append=append,
                    thr=thr, v_batt=v_batt, i_batt=i_batt, ref=ref, wind=wind, progress=progress)
         fast = self.engine == "numba"
+        t_k0 = time.perf_counter()
         if fast:
             from flightwind_ros.quad.fast_loop import warm_up
 
             warm_up()
+        kernel_load = time.perf_counter() - t_k0
         wall0 = time.perf_counter()
         k, stopped = (self._loop_fast if fast else self._loop_reference)(ctx)
         wall = time.perf_counter() - wall0
@@ -193,9 +248,17 @@ class QuadSim:
             {c: np.zeros(0) for c in LOG_COLUMNS}
         info = {"wall_time_s": wall, "sim_duration_s": sim_t, "stopped": stopped,
                 "time_scale": self.time_scale, "estimator_in_loop": use_est}
+        t_m0 = time.perf_counter()
         metrics = compute_metrics(data, scenario=sc.scenario, trajectory=self.trajectory,
                                   gravity_m_s2=veh.gravity_m_s2)
+        t_end = time.perf_counter()
+        setup = (self.setup_s if self._setup_pending else 0.0) + (t_k0 - t_run0)   # + reference table, resets
+        self._setup_pending = False
+        total = setup + kernel_load + wall + (t_end - t_m0)
         metrics.update({"real_time_factor": sim_t / wall if wall > 0 else None, "sim_duration_s": sim_t,
+                        "real_time_factor_wall": sim_t / total if total > 0 else None,
+                        "setup_s": setup, "kernel_load_s": kernel_load, "metrics_s": t_end - t_m0,
+                        "real_time_factor_note": RTF_NOTE,
                         "wall_time_s": wall, "scenario": sc.name, "estimator_in_loop": use_est,
                         "controller": f"{ctrl.type}/{self.ctrl_params['attitude.law']}",
                         "plant_dt_s": dt, "attitude_rate_hz": 1.0 / ctrl.dt_s,
@@ -410,8 +473,19 @@ def run_scenario(path, duration_s: float | None = None, out_dir: str | None = No
                  estimator_enabled: bool | None = None, progress: bool = False,
                  engine: str | None = None) -> SimResult:
     """Load, run and (optionally) save a scenario (``engine``: see :class:`QuadSim`)."""
-    sc = load_scenario(path, overrides)
-    res = QuadSim(sc, controller_overrides, estimator_enabled, engine).run(duration_s, progress)
+    t0 = time.perf_counter()
     if out_dir:
-        res.info["paths"] = res.save(out_dir)
+        check_output_dir(out_dir)
+    sc = load_scenario(path, overrides)
+    if duration_s is not None:
+        check_duration(duration_s, sc.scenario["log_rate_hz"])
+    t_load = time.perf_counter() - t0
+    sim = QuadSim(sc, controller_overrides, estimator_enabled, engine)
+    sim.setup_s += t_load
+    res = sim.run(duration_s, progress)
+    if out_dir:
+        try:
+            res.info["paths"] = res.save(out_dir)
+        except OSError as err:
+            raise ConfigError("--out", str(out_dir), f"could not write the results ({err.strerror or err})") from None
     return res

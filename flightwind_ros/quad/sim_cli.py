@@ -25,13 +25,27 @@ def _fmt_xyz(d: dict) -> str:
     return ", ".join(f"{k} {v * 100:.2f}" for k, v in d.items()) + " cm"
 
 
+def _rtf_text(m: dict) -> str:
+    """Both real-time factors side by side (see quad.sim.RTF_NOTE)."""
+    rtf = m.get("real_time_factor")
+    txt = f"real-time factor {rtf:.1f}x (simulation loop, kernels loaded)" if rtf else "real-time factor n/a"
+    if m.get("real_time_factor_wall"):
+        txt += (f"; {m['real_time_factor_wall']:.1f}x wall (incl. {m.get('setup_s', 0.0):.2f} s set-up, "
+                f"{m.get('kernel_load_s', 0.0):.2f} s kernel load, {m.get('metrics_s', 0.0):.2f} s metrics)")
+    return txt
+
+
 def _summary(m: dict) -> str:
-    lines = [f"scenario {m['scenario']} ({m['controller']}, estimator in loop: {m['estimator_in_loop']}): "
-             f"{m['sim_duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s -> real-time factor "
-             f"{m['real_time_factor']:.1f}x",
+    head = (f"scenario {m['scenario']} ({m['controller']}, estimator in loop: {m['estimator_in_loop']}): "
+            f"{m['sim_duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s -> {_rtf_text(m)}")
+    if not m.get("samples"):
+        return head + "\n  no samples logged: no metrics"
+    lines = [head,
              f"  tracking RMS {_fmt_xyz(m['tracking_rms_m'])}; max {_fmt_xyz(m['tracking_max_m'])}",
              f"  mean |z error| {m['mean_abs_z_error_m'] * 100:.2f} cm, max tilt {m['max_tilt_deg']:.1f} deg, "
-             f"attitude oscillation roll {m['attitude_oscillation_deg']['roll']:.2f} deg"]
+             f"attitude oscillation roll {m['attitude_oscillation_deg']['roll']:.2f} deg, pitch "
+             f"{m['attitude_oscillation_deg']['pitch']:.2f} deg (about the command: > "
+             f"{m.get('attitude_oscillation_highpass_hz', 1.0):g} Hz)"]
     e = m.get("estimator_error") or {}
     if e:
         lines.append(f"  estimator error: position RMS {e['position_rms_m']:.3f} m, tilt RMS {e['tilt_rms_deg']:.2f} deg"

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline, make_lsq_spline
 
 from flightwind_ros.core.errors import SimulationError
-from flightwind_ros.core.params import ConfigError, Param, ParamSchema
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail
 
 G = 9.80665
 
@@ -434,6 +434,40 @@ def figure8(size_x_m: float = 3.0, size_y_m: float = 1.5, period_s: float = 8.0,
     return _fit_path(t, pts, "figure8")
 
 
+GROUND_Z_M = 0.0   # the ground plane of the plant's contact model (ENU z = 0)
+
+
+def _check_above_ground(v: dict) -> None:
+    """Reject reference points below the ground plane (a start in the ground is physically impossible:
+    the contact model would launch the vehicle out of it)."""
+    pts = []
+    if v["preset"] in ("hover", "step"):
+        pts.append(("start_m", v["start_m"]))
+    if v["preset"] == "step":
+        pts.append(("end_m", v["end_m"]))
+    for key, p in pts:
+        if p[2] < GROUND_Z_M:
+            fail(key, p, f"z = {p[2]!r} m is below the ground plane z = {GROUND_Z_M} m (world ENU, z up): "
+                         "expected z >= 0")
+    if v["preset"] == "waypoints":
+        flat = v["waypoints_m"]
+        low = [flat[i] for i in range(2, len(flat), 3) if flat[i] < GROUND_Z_M]
+        if low:
+            fail("waypoints_m", flat, f"waypoint z = {low[0]!r} m is below the ground plane z = {GROUND_Z_M} m: "
+                                      "expected every z >= 0")
+
+
+def check_reference_above_ground(traj: "Trajectory", dt_s: float = 0.01) -> None:
+    """Raise ConfigError if the sampled reference dips below the ground plane (e.g. a waypoint spline
+    overshooting between points near the ground)."""
+    t = traj._grid(dt_s)
+    z = np.asarray(traj.sample(t).position_m, float)[:, 2]
+    i = int(np.argmin(z))
+    if z[i] < GROUND_Z_M - 1e-9:
+        raise ConfigError("trajectory", traj.name, f"the reference goes below the ground plane: z = {z[i]:.3f} m "
+                                                   f"at t = {t[i]:.2f} s (expected z >= 0 everywhere)")
+
+
 TRAJECTORY_SCHEMA = ParamSchema("trajectory", [
     Param("preset", "hover", "reference shape", choices=("hover", "step", "circle", "figure8", "waypoints")),
     Param("altitude_m", 1.5, "cruise / hover altitude (ENU z)", "m", min=0.0),
@@ -458,7 +492,7 @@ TRAJECTORY_SCHEMA = ParamSchema("trajectory", [
           min=0.0, min_exclusive=True),
     Param("max_lateral_acceleration_m_s2", 3.0 * G, "centripetal limit: curvature * v^2 <= this", "m/s^2",
           min=0.0, min_exclusive=True),
-])
+], checks=(_check_above_ground,))
 
 
 def limits_from_params(p: Mapping, max_thrust_accel_m_s2: float | None = None) -> KinematicLimits:
@@ -483,6 +517,7 @@ def build_trajectory(p: Mapping, limits: KinematicLimits | None = None) -> tuple
         if len(flat) % 3 or len(flat) < 6:
             raise ConfigError("trajectory.waypoints_m", flat, "expected a flat list of >= 2 [x, y, z] triples")
         traj = Trajectory.from_waypoints(p["waypoint_times_s"], np.reshape(flat, (-1, 3)))
+    check_reference_above_ground(traj)
     limits = limits or limits_from_params(p)
     if p["retime"]:
         return traj.make_feasible(limits)

@@ -823,17 +823,78 @@ class AeroTable:
         j, i = np.unravel_index(np.argmax(cp), cp.shape)
         return float(cp[j, i]), float(self.tsr[i]), float(self.pitch_rad[j])
 
-    def write_rosco(self, path) -> None:
-        """Write a ROSCO-style Cp_Ct_Cq text file (pitch in deg, TSR, then the three tables)."""
+    def unconverged_points(self) -> list[tuple[float, float]]:
+        """(pitch_deg, tsr) of the grid points whose BEM solve left elements without a root."""
+        if self.converged is None:
+            return []
+        j, i = np.nonzero(~np.asarray(self.converged, bool))
+        return [(float(np.degrees(self.pitch_rad[a])), float(self.tsr[b])) for a, b in zip(j, i)]
+
+    def write_rosco(self, path, title: str = "flightwind_ros BEM") -> None:
+        """Write a ROSCO rotor-performance text file (``Cp_Ct_Cq.txt``).
+
+        Layout of ROSCO's ``write_rotor_performance``/``load_from_txt`` (NREL ROSCO toolbox
+        ``utilities.py``): the pitch vector (deg) is the x axis = matrix **columns**, the TSR
+        vector the y axis = matrix **rows**; each table follows its title line after one blank
+        line (the reader skips exactly one line). The reader recognises lines by the substrings
+        'Pitch angle', 'TSR', 'Wind speed', 'Power', 'Thrust', 'Torque', so no other comment line
+        contains them.
+
+        Grid points where the BEM left elements without a root (``converged`` False, typically
+        TSR <= 1.5 with tilt/shear: reversed tangential flow at the root cylinders) are counted in
+        the header and listed in a comment block at the end of the file (pyFAST's copy of the reader
+        rejects a file whose pitch vector is not within its first 10 lines). Their values are kept finite (the no-induction
+        blade-element bound the solver reports), not NaN: ROSCO's reader would parse 'nan'
+        (Python ``float``), but its tuning takes ``np.amax`` and gradients of the tables, which a
+        single NaN poisons.
+        """
+        bad = self.unconverged_points()
         with open(path, "w", encoding="utf-8") as fh:
-            fh.write("# ----- Rotor performance tables (flightwind_ros BEM) -----\n")
-            fh.write("# Pitch angle vector, deg\n")
+            fh.write(f"# ----- Rotor performance tables ({title}) -----\n")
+            if bad:   # short: pyFAST's variant of the reader wants the pitch vector within 10 lines
+                fh.write(f"# WARNING: {len(bad)} of {self.cp.size} grid points are not converged BEM solutions "
+                         "(listed at the end of this file);\n# their values are the no-induction blade-element "
+                         "bound, kept finite (not NaN) for ROSCO's reader.\n")
+            else:
+                fh.write(f"# all {self.cp.size} grid points are converged BEM solutions\n")
+            fh.write("\n")
+            fh.write(f"# Pitch angle vector, {len(self.pitch_rad)} entries - x axis (matrix columns) (deg)\n")
             fh.write(" ".join(f"{v:.4f}" for v in np.degrees(self.pitch_rad)) + "\n")
-            fh.write("# TSR vector, -\n")
+            fh.write(f"# TSR vector, {len(self.tsr)} entries - y axis (matrix rows) (-)\n")
             fh.write(" ".join(f"{v:.4f}" for v in self.tsr) + "\n")
-            fh.write("# Wind speed vector - not used\n0.0\n")
+            fh.write("# Wind speed vector - z axis (m/s), not used (no Reynolds dependence)\n0.0\n")
             for name, tab in (("Power coefficient", self.cp), ("Thrust coefficient", self.ct),
                               ("Torque coefficient", self.cq)):
-                fh.write(f"\n# {name}\n")
-                for row in tab:
-                    fh.write(" ".join(f"{v:.6f}" for v in np.nan_to_num(row)) + "\n")
+                fh.write(f"\n# {name}\n\n")
+                for row in np.asarray(tab).T:             # rows: TSR, columns: pitch
+                    fh.write(" ".join(f"{v:.6f}" for v in row) + "\n")
+            if bad:
+                fh.write(f"\n# Unconverged grid points ({len(bad)}), pitch deg: tip-speed ratios\n")
+                rows: dict = {}
+                for p, t in bad:
+                    rows.setdefault(p, []).append(t)
+                for p, ts in rows.items():
+                    fh.write(f"#   {p:.4f}: " + " ".join(f"{t:.4f}" for t in ts) + "\n")
+
+    @classmethod
+    def read_rosco(cls, path, rho: float = 1.225, radius_m: float = 1.0) -> "AeroTable":
+        """Read a ROSCO ``Cp_Ct_Cq.txt`` (rows TSR, columns pitch in deg) into an ``AeroTable``."""
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+        vec, tabs = {}, {}
+        k = 0
+        while k < len(lines):
+            ln = lines[k]
+            if ln.startswith("#") and ("Pitch angle" in ln or "TSR" in ln or "Wind speed" in ln):
+                key = "pitch" if "Pitch angle" in ln else ("tsr" if "TSR" in ln else "ws")
+                vec[key] = np.array([float(x) for x in lines[k + 1].split()])
+                k += 2
+                continue
+            for word in ("Power", "Thrust", "Torque"):
+                if ln.startswith("#") and word in ln:
+                    n = len(vec["tsr"])
+                    tabs[word] = np.array([[float(x) for x in lines[k + 2 + r].split()] for r in range(n)])
+                    k += 1 + n
+                    break
+            k += 1
+        return cls(vec["tsr"], np.radians(vec["pitch"]), tabs["Power"].T, tabs["Thrust"].T, tabs["Torque"].T,
+                   rho, radius_m)

@@ -49,15 +49,44 @@ def _add_rotor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--smoothing", choices=("ccblade", "linear"), help="override polar_smoothing")
 
 
+# Operating-point ranges of ``bem point`` (checked before anything is solved):
+#  wind   (0, 100] m/s   a BEM needs inflow from upwind; 100 m/s is beyond any survival wind (IEC V_ref 50 m/s)
+#  rpm    [0, 1000]      rotor speed; the tip speed is checked separately (incompressible BEM)
+#  pitch  [-180, 180] deg   one turn: the polars span -180..180 deg of angle of attack, so every value
+#                        in it is a defined (if unusual) blade setting; 1e6 is a typing/unit error
+#  yaw    [-90, 90] deg  beyond 90 deg the wind arrives from behind the rotor plane
+POINT_LIMITS = {"wind": (0.0, 100.0, True, "m/s", "hub-height wind speed"),
+                "rpm": (0.0, 1000.0, False, "rpm", "rotor speed"),
+                "pitch": (-180.0, 180.0, False, "deg", "blade pitch"),
+                "yaw": (-90.0, 90.0, False, "deg", "yaw misalignment")}
+MAX_TIP_SPEED_M_S = 0.6 * 343.0    # Mach 0.6: beyond it an incompressible BEM (and 2-D polars) is meaningless
+_ROTOR_OPTIONS = (("precone", "precone_deg"), ("tilt", "tilt_deg"), ("shear", "shear_exponent"),
+                  ("hub_height", "hub_height_m"), ("sectors", "sectors"), ("smoothing", "polar_smoothing"))
+
+
+def _check_range(option: str, value: float, lo: float, hi: float, lo_open: bool, unit: str, what: str) -> None:
+    ok = (lo < value if lo_open else lo <= value) and value <= hi
+    if not ok:
+        raise ConfigError(option, value, f"{what} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}")
+
+
+def _check_point_args(args) -> None:
+    for name, (lo, hi, lo_open, unit, what) in POINT_LIMITS.items():
+        _check_range(f"--{name}", getattr(args, name), lo, hi, lo_open, unit, what)
+
+
 def _rotor(args):
-    from flightwind_ros.turbine.bem import BladeElementMomentum
+    from flightwind_ros.turbine.bem import ROTOR_SCHEMA, BladeElementMomentum
 
     ov = {}
-    for attr, key in (("precone", "precone_deg"), ("tilt", "tilt_deg"), ("shear", "shear_exponent"),
-                      ("hub_height", "hub_height_m"), ("sectors", "sectors"), ("smoothing", "polar_smoothing")):
+    for attr, key in _ROTOR_OPTIONS:
         v = getattr(args, attr, None)
         if v is not None:
-            ov[key] = v
+            option = "--" + attr.replace("_", "-")
+            try:
+                ov[key] = ROTOR_SCHEMA[key].validate(v)
+            except ConfigError as err:   # name the option the user typed, with the rotor file's range
+                raise ConfigError(option, v, f"{err.allowed} (overrides the rotor file's {key})") from None
     if args.turbine is not None and not Path(args.turbine).exists():
         raise ConfigError("--turbine", args.turbine, "file not found")
     return BladeElementMomentum.from_config(args.turbine, overrides=ov)
@@ -66,9 +95,13 @@ def _rotor(args):
 def _point(args) -> int:
     from flightwind_ros.cli import emit
 
-    if args.rpm < 0:
-        raise ConfigError("--rpm", args.rpm, "rotor speed must be >= 0")
+    _check_point_args(args)
     rotor = _rotor(args)
+    tip = args.rpm * math.pi / 30.0 * rotor.radius_m
+    if tip > MAX_TIP_SPEED_M_S:
+        raise ConfigError("--rpm", args.rpm, f"gives a tip speed of {tip:.0f} m/s; at most {MAX_TIP_SPEED_M_S:.0f} m/s "
+                          f"(Mach 0.6, incompressible BEM) for this rotor (radius {rotor.radius_m:.2f} m): "
+                          f"rpm <= {MAX_TIP_SPEED_M_S / rotor.radius_m * 30.0 / math.pi:.1f}")
     res = rotor.solve(args.wind, args.rpm * math.pi / 30.0, math.radians(args.pitch), math.radians(args.yaw))
     out = res.to_dict(elements=args.elements)
     out["turbine"] = rotor.source
@@ -97,6 +130,11 @@ def _surface(args) -> int:
     p_lo, p_hi, p_n = args.pitch
     if t_lo < 0:
         raise ConfigError("--tsr", t_lo, "TSR must be >= 0")
+    if t_hi > 50.0:
+        raise ConfigError("--tsr", t_hi, "TSR must be <= 50")
+    lo, hi, _, unit, what = POINT_LIMITS["pitch"]
+    for v in (p_lo, p_hi):
+        _check_range("--pitch", v, lo, hi, False, unit, what)
     tsr = np.linspace(t_lo, t_hi, t_n)
     pitch = np.radians(np.linspace(p_lo, p_hi, p_n))
     print(f"[flightwind.bem] solving {t_n} x {p_n} = {t_n * p_n} operating points ...", file=sys.stderr,
@@ -125,16 +163,23 @@ def _surface(args) -> int:
     png = out_dir / "cp_surface.png"
     _plot(table, png)
     cp_max, tsr_opt, pitch_opt = table.max_cp()
-    n_bad = int((~table.converged).sum())
+    bad = table.unconverged_points()
+    n_bad = len(bad)
     if n_bad:
-        log.warning("%d of %d grid points have elements without a BEM solution (see 'converged' column)",
-                    n_bad, table.converged.size)
+        tsr_bad = sorted({t for _, t in bad})
+        print(f"[flightwind.bem] WARNING: {n_bad} of {table.converged.size} grid points have elements without a "
+              f"BEM solution (TSR {tsr_bad[0]:.3g}..{tsr_bad[-1]:.3g}); their CP/CT/CQ are the no-induction "
+              f"bound, flagged in {txt.name} (header + list at the end) and in the CSV 'converged' column",
+              file=sys.stderr, flush=True)
     out = dict(cp_max=cp_max, tsr_at_cp_max=tsr_opt, pitch_deg_at_cp_max=math.degrees(pitch_opt),
-               grid=[t_n, p_n], unconverged_points=n_bad, files=dict(rosco=str(txt), csv=str(csv), png=str(png)),
-               turbine=rotor.source)
+               grid=[t_n, p_n], unconverged_points=n_bad,
+               unconverged=[{"pitch_deg": p, "tsr": t} for p, t in bad],
+               files=dict(rosco=str(txt), csv=str(csv), png=str(png)), turbine=rotor.source)
     emit(args, out, lambda d: (f"max CP {d['cp_max']:.4f} at TSR {d['tsr_at_cp_max']:.3f}, "
                                f"pitch {d['pitch_deg_at_cp_max']:.2f} deg\n"
-                               f"wrote {txt}, {csv}, {png}"))
+                               + (f"{d['unconverged_points']} of {t_n * p_n} grid points not converged "
+                                  "(flagged in the files)\n" if d["unconverged_points"] else "")
+                               + f"wrote {txt}, {csv}, {png}"))
     return 0
 
 

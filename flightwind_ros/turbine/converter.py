@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -193,6 +194,48 @@ def dc_link_loop(capacitance_f: float, v_dc_v: float, gains: PIGains, gsc_bandwi
     cap = control.tf([1.0], [capacitance_f * v_dc_v, 0.0])
     loop = pi * lag * cap
     return loop, control.feedback(loop, 1)
+
+
+# Design rules of the converter loops (issue: "current loop bandwidth >= 100 Hz and phase margin > 45 deg,
+# verified with python-control margins on the linearised loop"); the DC-voltage loop is the outer loop of
+# the GSC current loop: PM > 45 deg and at least 5x slower (cascade separation, our rule).
+CURRENT_LOOP_MIN_BANDWIDTH_HZ = 100.0
+CURRENT_LOOP_MIN_PHASE_MARGIN_DEG = 45.0
+DC_LINK_MIN_PHASE_MARGIN_DEG = 45.0
+DC_LINK_MIN_SEPARATION = 5.0
+
+
+@lru_cache(maxsize=128)
+def _sampled_current_loop_figures(l_pu, r_pu, omega_b, kp, ki, ts):
+    loop, closed = current_loop_discrete(l_pu, r_pu, omega_b, PIGains(kp, ki), ts)
+    return tuple(sorted(loop_figures(loop, closed).items()))
+
+
+def sampled_current_loop_figures(l_pu: float, r_pu: float, omega_b: float, gains: PIGains, ts: float) -> dict:
+    """:func:`loop_figures` of :func:`current_loop_discrete` (cached: a design is checked at every
+    ``GridInterface`` construction; ~35 ms the first time)."""
+    return dict(_sampled_current_loop_figures(float(l_pu), float(r_pu), float(omega_b), float(gains.kp),
+                                              float(gains.ki), float(ts)))
+
+
+def current_loop_verdict(fig: dict) -> dict:
+    """Pass/fail of a current loop's figures against the design rules (-3 dB bandwidth, phase margin)."""
+    bw_ok = fig["bandwidth_hz"] >= CURRENT_LOOP_MIN_BANDWIDTH_HZ
+    pm_ok = fig["phase_margin_deg"] > CURRENT_LOOP_MIN_PHASE_MARGIN_DEG
+    return {"bandwidth_ok": bool(bw_ok), "phase_margin_ok": bool(pm_ok), "pass": bool(bw_ok and pm_ok),
+            "rule": f"closed-loop -3 dB bandwidth >= {CURRENT_LOOP_MIN_BANDWIDTH_HZ:g} Hz and phase margin > "
+                    f"{CURRENT_LOOP_MIN_PHASE_MARGIN_DEG:g} deg"}
+
+
+def dc_link_verdict(fig: dict, gsc_bandwidth_hz: float) -> dict:
+    """Pass/fail of the DC-voltage loop: PM > 45 deg, -3 dB bandwidth <= GSC current-loop bandwidth / 5."""
+    pm_ok = fig["phase_margin_deg"] > DC_LINK_MIN_PHASE_MARGIN_DEG
+    sep = gsc_bandwidth_hz / fig["bandwidth_hz"] if fig["bandwidth_hz"] > 0 else float("inf")
+    sep_ok = sep >= DC_LINK_MIN_SEPARATION
+    return {"phase_margin_ok": bool(pm_ok), "separation": float(sep), "separation_ok": bool(sep_ok),
+            "pass": bool(pm_ok and sep_ok),
+            "rule": f"phase margin > {DC_LINK_MIN_PHASE_MARGIN_DEG:g} deg and -3 dB bandwidth at least "
+                    f"{DC_LINK_MIN_SEPARATION:g}x below the GSC current loop's"}
 
 
 def converter_voltage_limit_pu(v_dc_v: float, ac_base_ll_v: float, modulation_max: float = 1.0) -> float:

@@ -40,15 +40,26 @@ def tune_grid(config=None, bench: bool = True) -> dict:
         loop, closed = conv.current_loop_discrete(l_pu, r_pu, p.omega_b, gains, gi.ts)
         fig = conv.loop_figures(loop, closed)
         full = gi.complex_vector_loop(rated_w, name)
+        pos_fig = {"bandwidth_hz": full["pos_bandwidth_hz"],
+                   "phase_margin_deg": min(full["pos_phase_margin_deg"], default=float("nan"))}
         loops[name] = {"design_bandwidth_hz": bw, "kp_pu": gains.kp, "ki_pu_per_s": gains.ki, **fig,
+                       "verdict": conv.current_loop_verdict(fig),
                        "full_model_pos_crossover_hz": full["pos_crossover_hz"],
                        "full_model_pos_phase_margin_deg": full["pos_phase_margin_deg"],
                        "full_model_pos_bandwidth_hz": full["pos_bandwidth_hz"],
+                       "full_model_pos_verdict": conv.current_loop_verdict(pos_fig),
                        "full_model_neg_phase_margin_deg": full["neg_phase_margin_deg"],
-                       "full_model_neg_crossover_hz": full["neg_crossover_hz"]}
+                       "full_model_neg_crossover_hz": full["neg_crossover_hz"],
+                       "full_model_neg_min_return_difference": full["neg_min_return_difference"],
+                       "full_model_neg_min_return_difference_hz": full["neg_min_return_difference_hz"],
+                       "full_model_neg_peak_sensitivity_db": full["neg_peak_sensitivity_db"],
+                       "full_model_least_damped_pole_hz": full.get("least_damped_pole_hz"),
+                       "full_model_least_damped_pole_decay_1_s": full.get("least_damped_pole_decay_1_s"),
+                       "full_model_closed_loop_stable": full["closed_loop_stable"]}
     loop, closed = conv.dc_link_loop(gi.cdc, gi.vdc_ref, gi.dc_gains, gi.values["gsc.bandwidth_hz"], p.s_base_va)
-    loops["dc_link"] = {"kp_w_per_v": gi.dc_gains.kp, "ki_w_per_v_s": gi.dc_gains.ki,
-                        **conv.loop_figures(loop, closed)}
+    dfig_ = conv.loop_figures(loop, closed)
+    loops["dc_link"] = {"kp_w_per_v": gi.dc_gains.kp, "ki_w_per_v_s": gi.dc_gains.ki, **dfig_,
+                        "verdict": conv.dc_link_verdict(dfig_, loops["gsc"]["bandwidth_hz"])}
     rated_t = gi.values["dfig.rated_torque_nm"]
     table = []
     for rpm in _SPEEDS_RPM:
@@ -83,24 +94,52 @@ def _bench(gi, w, torque) -> dict:
     return out
 
 
+def _pf(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
 def _text(r: dict) -> str:
-    lines = [f"grid interface ({r['config']}), converter sampling {r['sample_rate_hz']:.0f} Hz"]
+    lines = [f"grid interface ({r['config']}), converter sampling {r['sample_rate_hz']:.0f} Hz",
+             f"design rule for the current loops: {conv.current_loop_verdict({'bandwidth_hz': 0, 'phase_margin_deg': 0})['rule']}"]
     for name in ("rsc", "gsc"):
         x = r["loops"][name]
+        v = x["verdict"]
         lines.append(f"{name.upper()} current loop: design {x['design_bandwidth_hz']:.0f} Hz, Kp {x['kp_pu']:.3f} pu, "
-                     f"Ki {x['ki_pu_per_s']:.2f} pu/s")
+                     f"Ki {x['ki_pu_per_s']:.2f} pu/s  ->  {_pf(v['pass'])}")
         lines.append(f"  sampled decoupled loop: crossover {x['crossover_hz']:.1f} Hz, "
-                     f"PM {x['phase_margin_deg']:.1f} deg, GM {x['gain_margin_db']:.1f} dB, closed-loop -3 dB {x['bandwidth_hz']:.1f} Hz")
+                     f"PM {x['phase_margin_deg']:.1f} deg [{_pf(v['phase_margin_ok'])}], GM {x['gain_margin_db']:.1f} dB, "
+                     f"closed-loop -3 dB {x['bandwidth_hz']:.1f} Hz [{_pf(v['bandwidth_ok'])}]")
         pos = ", ".join(f"{c:.1f} Hz / {m:.1f} deg" for c, m in zip(x["full_model_pos_crossover_hz"],
                                                                     x["full_model_pos_phase_margin_deg"]))
         neg = ", ".join(f"{c:.1f} Hz / {m:.1f} deg" for c, m in zip(x["full_model_neg_crossover_hz"],
                                                                     x["full_model_neg_phase_margin_deg"]))
-        lines.append(f"  full network model, positive sequence: crossover/PM {pos}; "
-                     f"-3 dB {x['full_model_pos_bandwidth_hz']:.1f} Hz")
-        lines.append(f"  full network model, negative sequence: crossover/PM {neg or 'none'}")
+        fv = x["full_model_pos_verdict"]
+        lines.append(f"  full network model, positive sequence (the controlled current): crossover/PM {pos}; "
+                     f"-3 dB {x['full_model_pos_bandwidth_hz']:.1f} Hz  ->  {_pf(fv['pass'])}")
+        lines.append(f"  full network model, negative sequence: crossover/PM {neg or 'none'}; closest approach to -1 "
+                     f"|1+L| = {x['full_model_neg_min_return_difference']:.2f} at "
+                     f"{x['full_model_neg_min_return_difference_hz']:.1f} Hz (peak sensitivity "
+                     f"{x['full_model_neg_peak_sensitivity_db']:.1f} dB)")
+    x = r["loops"]["rsc"]
+    if x["full_model_neg_crossover_hz"] and x.get("full_model_least_damped_pole_hz"):
+        lines.append(f"  note: the RSC's low negative-sequence PM ({min(x['full_model_neg_phase_margin_deg']):.1f} deg near "
+                     f"{x['full_model_neg_crossover_hz'][0]:.1f} Hz) is not the current-loop margin of the design rule (that is "
+                     "the positive-sequence one above).")
+        lines.append(f"        It is where the loop gain passes the stator natural-flux resonance: a closed-loop pole at "
+                     f"-{x['full_model_least_damped_pole_hz']:.1f} Hz in the synchronous frame (DC in the stator frame),")
+        lines.append(f"        decaying at only {x['full_model_least_damped_pole_decay_1_s']:.1f} 1/s; a rotor-current "
+                     f"disturbance there (the natural-flux transient of a dip or voltage step) is amplified up to "
+                     f"{10 ** (x['full_model_neg_peak_sensitivity_db'] / 20):.1f}x by the feedback (|S| = 1/|1+L|). "
+                     f"The closed loop is {'stable' if x['full_model_closed_loop_stable'] else 'UNSTABLE'};")
+        lines.append("        the decoupled PI does not damp the natural flux (no demagnetising/active-damping term): "
+                     "the known DFIG weakness, handled by the crowbar in LVRT.")
     d = r["loops"]["dc_link"]
-    lines.append(f"DC-link loop: crossover {d['crossover_hz']:.1f} Hz, PM {d['phase_margin_deg']:.1f} deg, "
-                 f"-3 dB {d['bandwidth_hz']:.1f} Hz (Kp {d['kp_w_per_v']:.0f} W/V, Ki {d['ki_w_per_v_s']:.0f} W/(V s))")
+    dv = d["verdict"]
+    lines.append(f"DC-link loop: crossover {d['crossover_hz']:.1f} Hz, PM {d['phase_margin_deg']:.1f} deg "
+                 f"[{_pf(dv['phase_margin_ok'])}], -3 dB {d['bandwidth_hz']:.1f} Hz = GSC current loop / {dv['separation']:.0f} "
+                 f"[{_pf(dv['separation_ok'])}] (Kp {d['kp_w_per_v']:.0f} W/V, Ki {d['ki_w_per_v_s']:.0f} W/(V s))  ->  "
+                 f"{_pf(dv['pass'])}")
+    lines.append(f"  rule: {dv['rule']}")
     lines.append("")
     lines.append(f"{'rpm':>7} {'slip':>7} {'torque kNm':>10} {'P_s MW':>7} {'P_r MW':>7} {'P_grid MW':>9} "
                  f"{'Q kvar':>7} {'I_r pu':>6} {'I_r A':>6} {'eta':>6}")

@@ -56,7 +56,7 @@ import numpy as np
 import scipy.linalg
 
 from flightwind_ros.core.errors import SimulationError
-from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail, read_ros_params
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, check_multiple, fail, read_ros_params
 from flightwind_ros.core.paths import config_path
 from flightwind_ros.turbine import converter as conv
 from flightwind_ros.turbine.dfig import (DFIG_PARAMS, DFIGParameters, J2, I2, _check_dfig, operating_point,
@@ -208,6 +208,16 @@ class GridInterface:
         self.lr_transient = p.lr - p.lm ** 2 / (p.ls + self.ll)
         self.rsc_gains = conv.imc_current_pi(v["rsc.bandwidth_hz"], self.lr_transient, p.rr, p.omega_b)
         self.gsc_gains = conv.imc_current_pi(v["gsc.bandwidth_hz"], self.lf, self.rf, p.omega_b)
+        self.rsc_loop = conv.sampled_current_loop_figures(self.lr_transient, p.rr, p.omega_b, self.rsc_gains,
+                                                          self.ts)
+        verdict = conv.current_loop_verdict(self.rsc_loop)
+        if not verdict["pass"]:
+            # the issue's design rule, on the linearised sampled loop (ZOH plant, one-sample delay, PI)
+            raise ConfigError(
+                "rsc.bandwidth_hz", v["rsc.bandwidth_hz"],
+                f"gives an RSC current loop (sampled at {v['rsc.sample_rate_hz']:g} Hz, IMC PI, python-control) "
+                f"with closed-loop -3 dB bandwidth {self.rsc_loop['bandwidth_hz']:.1f} Hz and phase margin "
+                f"{self.rsc_loop['phase_margin_deg']:.1f} deg; the design rule needs {verdict['rule']}", source)
         f_ff = v["gsc.vt_filter_hz"]
         self.ff_alpha = 1.0 - math.exp(-2.0 * math.pi * f_ff * self.ts) if f_ff > 0 else 1.0
         self.vdc_ref = v["dc_link.voltage_ref_v"]
@@ -243,6 +253,7 @@ class GridInterface:
                                    v["crowbar.on_dc_v"], v["crowbar.min_on_s"], v["chopper.on_v"],
                                    v["chopper.off_v"], v["crowbar.max_on_s"])
         self.t = 0.0
+        self._dt_checked = None
         self._reset_state()
 
     # ------------------------------------------------------------------ construction
@@ -390,6 +401,21 @@ class GridInterface:
             out[f"{name}_crossover_hz"] = [float(w[i] / (2 * math.pi)) for i in idx]
             out[f"{name}_phase_margin_deg"] = pms
             out[f"{name}_bandwidth_hz"] = float(w[low[0]] / (2 * math.pi)) if low.size else float("inf")
+            # closest approach of the loop gain to -1: 1 / peak sensitivity (a margin at any frequency)
+            rd = np.abs(1.0 + lseq)
+            k = int(np.argmin(rd))
+            out[f"{name}_min_return_difference"] = float(rd[k])
+            out[f"{name}_min_return_difference_hz"] = float(w[k] / (2 * math.pi))
+            out[f"{name}_peak_sensitivity_db"] = float(-20.0 * math.log10(rd[k])) if rd[k] > 0 else float("inf")
+        # least-damped oscillatory closed-loop pole (the stator natural flux, ~-f_s in this frame)
+        z = np.linalg.eigvals(f).astype(complex)
+        sp = np.log(z[np.abs(z) > 0]) / self.ts
+        osc = sp[np.abs(sp.imag) > 2 * math.pi * 1.0]
+        if osc.size:
+            p = osc[np.argmax(osc.real)]
+            out["least_damped_pole_hz"] = float(abs(p.imag) / (2 * math.pi))
+            out["least_damped_pole_decay_1_s"] = float(-p.real)
+        out["closed_loop_stable"] = bool(np.all(np.abs(z) < 1.0))
         return out
 
     def _lifted_block(self, omega_r_pu: float, n: int) -> np.ndarray:
@@ -561,8 +587,29 @@ class GridInterface:
         return complex(v[0], v[1])
 
     # ------------------------------------------------------------------ stepping
+    def check_step(self, dt_s: float, key: str = "controller.dt_s", source: str | None = None) -> int:
+        """ConfigError unless ``dt_s`` is an integer multiple (>= 1) of the converter control period
+        ``1 / rsc.sample_rate_hz``; returns the number of control samples per step."""
+        try:
+            check_multiple(key, dt_s, "the converter control period 1/rsc.sample_rate_hz", self.ts)
+        except ConfigError as err:
+            raise ConfigError(err.key, err.value, f"{err.allowed} s ({1.0 / self.ts:g} Hz): the electrical model "
+                              "advances whole control samples", source) from None
+        return int(round(dt_s / self.ts))
+
     def step(self, dt_s: float, omega_gen_rad_s: float, torque_ref_nm: float, t_s: float | None = None) -> dict:
-        """Advance the electrical states from ``t_s`` (default: internal time) by ``dt_s``; return outputs."""
+        """Advance the electrical states from ``t_s`` (default: internal time) by ``dt_s``; return outputs.
+
+        ``dt_s`` must be a whole number of converter control periods (``check_step``); anything else
+        raises ``SimulationError`` (it used to advance ``round(dt/Ts) Ts`` silently).
+        """
+        if dt_s != self._dt_checked:
+            ratio = dt_s / self.ts
+            if not ratio >= 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+                raise SimulationError(f"GridInterface.step: dt_s = {dt_s!r} s at t = {self.t:.6f} s is not an integer "
+                                      f"multiple of the converter control period {self.ts!r} s "
+                                      f"({1.0 / self.ts:g} Hz); dt/Ts = {ratio:.6g}")
+            self._dt_checked = dt_s
         if t_s is not None:
             self.t = t_s
         key = omega_gen_rad_s

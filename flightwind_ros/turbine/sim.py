@@ -155,6 +155,11 @@ class TurbineSimulation:
         self.actuator = PitchActuator.from_params(params)
         self.controller = controller or TurbineController.from_params(params)
         self.generator = generator or IdealGenerator(params["drivetrain.generator_efficiency"])
+        grid = getattr(self.generator, "grid", None)
+        if grid is not None and hasattr(grid, "check_step"):
+            # the electrical model advances whole converter control periods (ConfigError otherwise)
+            src = getattr(params, "source", None)
+            grid.check_step(self.dt_s, "controller.dt_s", str(src) if src else None)
         self.record_every = max(1, int(record_every))
         self.rotor_radius_m = rotor_radius_m
         self.air_density = air_density
@@ -312,6 +317,23 @@ class TurbineSimulation:
         return verdict
 
 
+def write_series(path_stem, series: dict, fmt: str = "npz") -> Path:
+    """Write one recorded series as ``<stem>.npz`` (numpy arrays by channel) or ``<stem>.csv``."""
+    stem = Path(path_stem)
+    if fmt == "csv":
+        p = stem.with_name(stem.name + ".csv")
+        keys = list(series)
+        with open(p, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(keys)
+            for row in zip(*(series[k] for k in keys)):
+                w.writerow([f"{x:.9g}" for x in row])
+    else:
+        p = stem.with_name(stem.name + ".npz")
+        np.savez_compressed(p, **series)
+    return p
+
+
 def write_outputs(out_dir, series: dict, metrics: dict, fmt: str = "npz") -> dict:
     """Write ``timeseries.npz`` (or ``.csv``) and ``metrics.json`` to ``out_dir``; returns the paths."""
     from flightwind_ros.cli import to_json
@@ -320,30 +342,63 @@ def write_outputs(out_dir, series: dict, metrics: dict, fmt: str = "npz") -> dic
     out.mkdir(parents=True, exist_ok=True)
     paths = {"metrics": str(out / "metrics.json")}
     if series:
-        if fmt == "csv":
-            p = out / "timeseries.csv"
-            keys = list(series)
-            with open(p, "w", newline="", encoding="utf-8") as fh:
-                w = csv.writer(fh)
-                w.writerow(keys)
-                for row in zip(*(series[k] for k in keys)):
-                    w.writerow([f"{x:.9g}" for x in row])
-        else:
-            p = out / "timeseries.npz"
-            np.savez_compressed(p, **series)
-        paths["timeseries"] = str(p)
+        paths["timeseries"] = str(write_series(out / "timeseries", series, fmt))
     (out / "metrics.json").write_text(to_json(metrics, indent=2) + "\n", encoding="utf-8")
     return paths
 
 
+def power_curve_series_name(wind_m_s: float) -> str:
+    """File stem of one power-curve operating point's series, e.g. ``timeseries_v11.40`` (m/s)."""
+    return f"timeseries_v{wind_m_s:05.2f}"
+
+
+MAX_RECORDED_SAMPLES = 5_000_000   # ~16-30 channels x 8 B: 0.6-1.2 GB of arrays; use record_every beyond
+
+
+def check_output_dir(out_dir) -> Path:
+    """Create ``out_dir`` and make sure a file can be written there; ConfigError (``--out``) otherwise."""
+    from flightwind_ros.core.params import ConfigError
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".flightwind_write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError("--out", str(out_dir), f"output folder cannot be written: {err.strerror or err}") from None
+    return out
+
+
+def check_duration(duration_s, dt_s: float, record_every: int = 1, key: str = "duration_s") -> float:
+    """A run length must be finite, > 0, at least one step and fit in memory; ConfigError otherwise."""
+    from flightwind_ros.core.params import ConfigError
+
+    try:
+        d = float(duration_s)
+    except (TypeError, ValueError):
+        raise ConfigError(key, duration_s, "simulated time must be a number of seconds") from None
+    if not math.isfinite(d) or d <= 0.0:
+        raise ConfigError(key, duration_s, "simulated time must be a finite number of seconds > 0")
+    if d < dt_s:
+        raise ConfigError(key, duration_s, f"simulated time must be at least one controller step ({dt_s} s)")
+    n = int(round(d / dt_s)) // max(1, record_every) + 1
+    if n > MAX_RECORDED_SAMPLES:
+        raise ConfigError(key, duration_s, f"would record {n} samples (at most {MAX_RECORDED_SAMPLES}); raise "
+                          "scenario.record_every or shorten the run")
+    return d
+
+
 def power_curve(params, aero, winds_m_s, settle_s: float = 150.0, average_s: float = 20.0,
                 speed_factor: float = 0.95, pitch_offset_deg: float = -2.0, progress=None,
-                rotor_radius_m: float = 63.0, air_density: float = 1.225, generator_factory=None) -> tuple[list, dict]:
+                rotor_radius_m: float = 63.0, air_density: float = 1.225, generator_factory=None,
+                series_sink=None) -> tuple[list, dict]:
     """Closed-loop steady points: start each wind speed off its equilibrium, settle, average.
 
     Every run starts at ``speed_factor`` x the equilibrium rotor speed and the equilibrium pitch
     + ``pitch_offset_deg`` (clipped at 0), so the closed loop must find the operating point
-    itself. Returns (rows, per-wind algebraic equilibria).
+    itself. Returns (rows, per-wind algebraic equilibria). ``series_sink(wind_m_s, series, row)``,
+    when given, receives each operating point's recorded time series (the runner writes them).
     """
     from flightwind_ros.wind.deterministic import SteadyWind
 
@@ -367,8 +422,11 @@ def power_curve(params, aero, winds_m_s, settle_s: float = 150.0, average_s: flo
                "gen_torque_nm": float(np.mean(s["gen_torque_nm"][sel])),
                "cp": float(np.mean(s["power_aero_w"][sel])) / (0.5 * air_density * math.pi * rotor_radius_m ** 2 * v ** 3),
                "rotor_rpm_std": float(np.std(w)) * 30.0 / math.pi,
-               "real_time_factor": tm.real_time_factor(settle_s + average_s, sim.wall_s)}
+               "real_time_factor": tm.real_time_factor(settle_s + average_s, sim.wall_s),
+               "wall_s": sim.wall_s}
         rows.append(row)
+        if series_sink is not None:
+            series_sink(v, s, row)
         equilibria[v] = {"rotor_rpm": op.omega_rotor_rad_s * 30 / math.pi, "pitch_deg": math.degrees(op.pitch_rad),
                          "region": op.region}
         if progress:
@@ -378,6 +436,10 @@ def power_curve(params, aero, winds_m_s, settle_s: float = 150.0, average_s: flo
 
 # --------------------------------------------------------------------------- scenario level
 _ROTOR_CACHE: dict = {}
+RTF_NOTE = ("real_time_factor = simulated s / wall s of the time-stepping loop only; real_time_factor_wall "
+            "also counts the run's set-up (setup_s: parameter files, BEM rotor + aero-table build and numba "
+            "kernel load unless cached in this process, controller design, generator/grid construction, wind "
+            "synthesis); neither counts interpreter start-up and package imports")
 
 
 def load_rotor(params):
@@ -422,11 +484,17 @@ def build_controller(params, table, rotor_radius_m: float):
 def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "npz", progress=None) -> dict:
     """Run a :class:`~flightwind_ros.turbine.scenario.TurbineScenario`; returns the metrics dict.
 
-    Writes ``timeseries.npz``/``.csv`` and ``metrics.json`` to ``out_dir`` when given.
+    Writes ``timeseries.npz``/``.csv`` and ``metrics.json`` to ``out_dir`` when given; a power-curve
+    sweep writes one ``timeseries_vWW.WW.npz``/``.csv`` per operating point (wind in m/s) and lists
+    them in ``metrics.json`` (``outputs.operating_point_series``, and ``timeseries`` in each row).
+    ``duration_s`` (None = the scenario's) must be finite and > 0 (:class:`ConfigError`); ``out_dir``
+    is checked for writing before the run. Metrics ``real_time_factor`` (loop only),
+    ``real_time_factor_wall`` (incl. ``setup_s``): see :data:`RTF_NOTE`.
     """
     from flightwind_ros.turbine.scenario import make_wind
     from flightwind_ros.turbine.turbine_params import load_turbine_params
 
+    wall_start = time.perf_counter()       # set-up (parameters, BEM table, numba load, controller design) starts
     s = sc.scenario
     overrides = {}
     if s["pitch_gain_design"]:
@@ -434,6 +502,12 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
     if s["torque_mode"]:
         overrides["controller.torque.mode"] = s["torque_mode"]
     params = load_turbine_params(sc.turbine_file, overrides)
+    if s["kind"] != "power_curve":      # fail fast, before the BEM table is built
+        dur = s["duration_s"] if duration_s is None else duration_s
+        dur = check_duration(dur, params["controller.dt_s"], s["record_every"],
+                             "duration_s" if duration_s is not None else "scenario.duration_s")
+    if out_dir:
+        check_output_dir(out_dir)
     rotor, table = load_rotor(params)
     radius, rho = rotor.radius_m, rotor.rho
 
@@ -458,18 +532,35 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
         winds = pc["winds_m_s"]
         if len(winds) == 2 and winds[1] - winds[0] > 2:
             winds = list(np.arange(winds[0], winds[1] + 1e-9, 1.0))
+        if duration_s is not None:
+            log.warning("--duration is ignored by a power-curve scenario (settle_s + average_s per wind speed)")
+        series_files = []
+        sink = None
+        if out_dir:
+            out = Path(out_dir)
+
+            def sink(v, series, row):
+                p = write_series(out / power_curve_series_name(v), series, fmt)
+                row["timeseries"] = p.name
+                series_files.append(str(p))
+        setup_s = time.perf_counter() - wall_start
         wall0 = time.perf_counter()
         rows, eq = power_curve(params, table, winds, pc["settle_s"], pc["average_s"], pc["speed_factor"],
                                pc["pitch_offset_deg"], progress=progress, rotor_radius_m=radius, air_density=rho,
-                               generator_factory=generator_factory)
+                               generator_factory=generator_factory, series_sink=sink)
         wall = time.perf_counter() - wall0
         sim_s = len(winds) * (pc["settle_s"] + pc["average_s"])
+        loop_s = sum(r["wall_s"] for r in rows)          # time-stepping loops only
         metrics = dict(meta, power_curve=rows, equilibria=[dict(wind_m_s=k, **v) for k, v in eq.items()],
-                       real_time_factor=tm.real_time_factor(sim_s, wall), wall_s=wall, simulated_s=sim_s)
+                       real_time_factor=tm.real_time_factor(sim_s, loop_s), wall_s=loop_s,
+                       setup_s=setup_s + (wall - loop_s),
+                       real_time_factor_wall=tm.real_time_factor(sim_s, time.perf_counter() - wall_start),
+                       real_time_factor_note=RTF_NOTE, simulated_s=sim_s)
         if out_dir:
-            metrics["outputs"] = write_outputs(out_dir, {}, metrics, fmt)
+            metrics["outputs"] = {"metrics": str(Path(out_dir) / "metrics.json"),
+                                  "operating_point_series": series_files}
+            write_outputs(out_dir, {}, metrics, fmt)
         return metrics
-    dur = duration_s or s["duration_s"]
     wind = make_wind(sc, dur)
     controller, info = build_controller(params, table, radius)
     unsteady = None
@@ -489,8 +580,12 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
         sim.dip_end_s = g["dip_start_s"] + g["dip_duration_s"] + ramp_below
     op = sim.initialise(speed_factor=s["initial_speed_factor"],
                         pitch_offset_rad=math.radians(s["initial_pitch_offset_deg"]))
+    setup_s = time.perf_counter() - wall_start
     series = sim.run(dur, progress=progress)
     metrics = dict(meta, **sim.metrics(series, dur))
+    metrics["setup_s"] = setup_s
+    metrics["real_time_factor_wall"] = tm.real_time_factor(dur, setup_s + sim.wall_s)
+    metrics["real_time_factor_note"] = RTF_NOTE
     metrics["initial_operating_point"] = {"wind_m_s": op.wind_m_s, "rotor_rpm": op.omega_rotor_rad_s * 30 / math.pi,
                                           "pitch_deg": math.degrees(op.pitch_rad), "region": op.region}
     metrics.update(info)

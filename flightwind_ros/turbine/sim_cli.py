@@ -16,7 +16,8 @@ def register(sub, groups) -> None:
                                  description="Run a turbine scenario: wind -> BEM rotor -> drivetrain/tower/pitch "
                                              "<-> controller <-> generator (ideal or averaged DFIG/grid).")
     p.add_argument("--scenario", required=True, help="scenario YAML, e.g. config/scenarios/turbine_gust.yaml")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--duration", type=_positive_seconds, default=None, metavar="S",
+                   help="simulated seconds, finite and > 0 (default: the scenario's; ignored by a power curve)")
     p.add_argument("--out", default=None, help="output folder for timeseries.npz/csv and metrics.json")
     p.add_argument("--csv", action="store_true", help="write the time series as CSV instead of NPZ")
     add_json_flag(p)
@@ -28,6 +29,19 @@ def register(sub, groups) -> None:
     t.add_argument("--turbine", default=None, help="turbine.yaml (default: shipped NREL 5-MW)")
     add_json_flag(t)
     t.set_defaults(func=_tune)
+
+
+def _positive_seconds(text: str) -> float:
+    """argparse type: a finite number of seconds > 0 (``--duration 0`` used to mean 'the scenario's')."""
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
+    return v
 
 
 def _progress(done, total, *_):
@@ -77,7 +91,17 @@ def _sim_text(m: dict) -> str:
                              f"{e['converter_trip_current_pu']:.2f}), winding peak {e['i_rotor_winding_peak_pu']:.2f} pu, "
                              f"crowbar {e['crowbar_firings']}x, {e['crowbar_energy_j'] / 1e3:.0f} kJ "
                              f"(rating {e['crowbar_energy_rating_j'] / 1e3:.0f} kJ), DC max {e['v_dc_max_v']:.0f} V")
-    lines.append(f"real-time factor {m['real_time_factor']:.1f}x")
+    if "real_time_factor_wall" in m:
+        lines.append(f"real-time factor {m['real_time_factor']:.1f}x (time-stepping loop); "
+                     f"{m['real_time_factor_wall']:.1f}x including {m['setup_s']:.2f} s set-up")
+    else:
+        lines.append(f"real-time factor {m['real_time_factor']:.1f}x")
+    if m.get("outputs"):
+        o = m["outputs"]
+        files = [o.get("timeseries")] if o.get("timeseries") else []
+        if o.get("operating_point_series"):
+            files.append(f"{len(o['operating_point_series'])} operating-point series")
+        lines.append(f"wrote {o['metrics']}" + (", " + ", ".join(files) if files else ""))
     return "\n".join(lines)
 
 
