@@ -48,16 +48,26 @@ def test_clean_bag_report(full):
     q = res["quad"]
     assert q["tracking_max_m"]["z"] == pytest.approx(0.1, rel=1e-3)
     assert q["disturbance"]["onset_s"] == pytest.approx(4.0, abs=0.01)  # found from the /quad/wind step
-    assert q["attitude_oscillation_deg"]["roll"] == pytest.approx(1.0, rel=1e-3)
+    # 1 deg at 3 Hz through the metric's 1 Hz 4th-order Butterworth high-pass run forwards and backwards
+    # (gain 1 / (1 + 3^-8)); its end padding adds up to ~2 % in the last cycles of a 200 Hz record
+    assert q["attitude_oscillation_deg"]["roll"] == pytest.approx(1.0, rel=0.03)
     assert q["motor"]["saturation_time_s"] == pytest.approx(0.1, abs=0.01)
     # 3-D estimator error of N(0, 0.02 m) per axis: RMS 0.02 sqrt(3)
     assert q["estimator_error"]["position_rms_m"] == pytest.approx(0.02 * 3 ** 0.5, rel=0.1)
     assert q["step_response"]["x"]["overshoot_pct"] == pytest.approx(100 * np.exp(-0.7 * np.pi / 0.51 ** 0.5), abs=0.3)
     assert q["min_battery_voltage_v"] == pytest.approx(16.8 - 0.1 * 7.9, abs=1e-5)  # last 10 Hz sample at 7.9 s
-    # grid: one dip, first-order reactive current (tau 20 ms): 90 % after ~46 ms
+    # grid: one dip at 20 s to 0.3 pu for 0.5 s, found on the terminal voltage (not the lagging RMS);
+    # first-order reactive current (tau 20 ms) judged on one-cycle means: 90 % of the law after 55 ms at 200 Hz
+    from analysis_helpers import rise_time_one_cycle_mean
+
     g = res["grid"]
-    assert len(g["dips"]) == 1
-    assert g["dips"][0]["reactive_current"]["response_time_s"] == pytest.approx(0.046, abs=0.006)
+    assert len(g["dips"]) == 1 and g["voltage_signals"]["dip_detection"] == "v_grid_pu"
+    d = g["dips"][0]
+    assert d["t_start_s"] == pytest.approx(20.0, abs=1e-6) and d["duration_s"] == pytest.approx(0.5, abs=1e-6)
+    assert d["v_residual_pu"] == pytest.approx(0.3)
+    assert d["reactive_current"]["rise_time_s"] == pytest.approx(rise_time_one_cycle_mean(0.02, 0.005), abs=1e-6)
+    assert g["lvrt"]["grid_code"] == "GB/T 19963-2011" and g["lvrt"]["ride_through"] is True
+    assert "GB/T 19963-2011" in html and "v_grid_pu (terminal voltage (instantaneous))" in html
 
 
 def test_timing_figures(full):
@@ -209,3 +219,55 @@ def test_compare_two_runs(tmp_path):
     verdicts = {c["name"]: c for c in second["criteria"]}
     assert verdicts["altitude error (max |z error|)"]["reason"] == "altitude-loop gain too low"
     assert verdicts["roll oscillation"]["reason"] == "attitude-loop bandwidth too low"
+
+
+def test_switched_model_bag_reports_every_current_spectrum(tmp_path):
+    """A bag of `flightwind harmonics --bag` (phase currents only, no voltage): the report shows the
+    harmonic spectrum and THD of the stator, rotor and grid currents, equal to the study's own."""
+    from flightwind_ros.analysis.grid_analysis import estimate_fundamental_hz
+    from flightwind_ros.turbine import harmonics
+
+    r = harmonics.run_study(cycles=2, settle_cycles=2, overrides={"pwm.step_s": 1e-5})   # 6 stator cycles
+    harmonics.write_bag(tmp_path / "bag", r)
+    res = analyze_bag(tmp_path / "bag", tmp_path / "out", progress=False)
+    h = res["grid"]["harmonics"]
+    assert set(h["currents"]) == {"i_a_pu", "i_stator_a_pu", "i_rotor_a_pu"}   # i_grid_a_pu = i_a_pu: once
+    assert h["currents"]["i_a_pu"]["same_as"] == ["i_grid_a_pu"]
+    for name, key in (("i_a_pu", "grid"), ("i_stator_a_pu", "stator"), ("i_rotor_a_pu", "rotor")):
+        study, got = r["currents"][key], h["currents"][name]
+        assert got["f1_hz"] == pytest.approx(study["f1_hz"], rel=1e-12), name
+        assert got["cycles"] == study["cycles"], name
+        assert got["thd"] == pytest.approx(study["thd_h50"], rel=1e-3), name
+        assert f"figures/grid_harmonics_{name}.png" in res["figures"]
+    assert h["currents"]["i_rotor_a_pu"]["f1_source"].startswith("run_info")
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "Harmonics of the current waveforms" in html and html.count("data:image/png;base64,") == len(res["figures"])
+    # without run_info the rotor (slip) frequency is estimated from its single recorded cycle
+    s = r["_series"]
+    f_est = estimate_fundamental_hz(s["t_s"], s["phase"]["rotor"][0])
+    assert f_est == pytest.approx(r["operating_point"]["rotor_frequency_hz"], rel=1e-3)
+
+
+def test_export_of_topics_not_in_the_bag_is_an_error(full, tmp_path, capsys):
+    from flightwind_ros.cli import main
+
+    bag, _, _ = full
+    out = tmp_path / "x"
+    assert main(["export", str(bag), "--topics", "/no/such", "/quad/odometry", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "/no/such" in err and "/quad/odometry" in err and "/grid/measurements" in err
+    assert not out.exists()                          # nothing written
+
+
+@pytest.mark.parametrize("command", ["analyze", "compare", "export"])
+def test_unwritable_output_folder_is_a_clear_error(full, tmp_path, command, capsys):
+    from flightwind_ros.cli import main
+
+    bag, _, _ = full
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where a folder should be")
+    bags = [str(bag), str(bag)] if command == "compare" else [str(bag)]
+    for out in ("/proc/nope", str(blocker / "sub"), str(blocker)):
+        assert main([command, *bags, "--out", out]) == 2, out
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and out in err.strip().splitlines()[-1]

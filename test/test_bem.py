@@ -213,13 +213,52 @@ def test_aero_table_matches_full_solve(rotor):
     assert q_parked == pytest.approx(rotor.solve(10.0, 0.0, 0.0).torque_nm, rel=1e-6)
 
 
+def _rosco_style_read(path):
+    """What ROSCO's ``load_from_txt`` (ROSCO toolbox utilities.py / pyFAST's RoscoPerformance reader) does:
+    the line after 'Pitch angle' / 'TSR' / 'Wind speed' is the vector; after 'Power' / 'Thrust' / 'Torque'
+    one line is skipped and len(TSR) rows of len(pitch) values follow (rows TSR, columns pitch); a file
+    whose pitch vector is not found within its first 10 lines is rejected (pyFAST)."""
+    pitch = tsr = None
+    tabs = {}
+    with open(path) as fh:
+        for iline, line in enumerate(fh):
+            if "Pitch angle" in line:
+                pitch = np.array([float(x) for x in fh.readline().split()])
+            elif "TSR" in line:
+                tsr = np.array([float(x) for x in fh.readline().split()])
+            elif "Wind speed" in line:
+                fh.readline()
+            else:
+                for word in ("Power", "Thrust", "Torque"):
+                    if word in line:
+                        fh.readline()
+                        tabs[word] = np.array([[float(x) for x in fh.readline().split()] for _ in range(len(tsr))])
+                        assert tabs[word].shape == (len(tsr), len(pitch))
+            if pitch is None and iline > 10:
+                raise ValueError("pitch vector not found")
+    return pitch, tsr, tabs
+
+
 def test_rosco_file_round_trip(tmp_path, rotor):
-    table = rotor.cp_ct_table(np.array([4.0, 7.0, 10.0]), np.radians([0.0, 5.0]))
+    """Orientation and layout as ROSCO reads it (it used to be pitch-rows without the blank line)."""
+    tsr = np.array([0.5, 1.0, 4.0, 7.0, 10.0])
+    table = rotor.cp_ct_table(tsr, np.radians([0.0, 5.0, 10.0]))
+    assert not table.converged.all()                     # TSR 0.5-1.0 with tilt + shear: root cylinders
     path = tmp_path / "Cp_Ct_Cq.txt"
     table.write_rosco(path)
-    nums = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
-    np.testing.assert_allclose([float(v) for v in nums[0].split()], [0.0, 5.0])
-    np.testing.assert_allclose([float(v) for v in nums[3].split()], table.cp[0], atol=1e-6)
+    pitch, t, tabs = _rosco_style_read(path)
+    np.testing.assert_allclose(pitch, [0.0, 5.0, 10.0])
+    np.testing.assert_allclose(t, tsr)
+    for word, ref in (("Power", table.cp), ("Thrust", table.ct), ("Torque", table.cq)):
+        np.testing.assert_allclose(tabs[word], ref.T, atol=1e-6)
+        assert np.all(np.isfinite(tabs[word]))            # ROSCO's tuning takes np.amax / gradients: no NaN
+    text = path.read_text()
+    bad = table.unconverged_points()
+    assert f"WARNING: {len(bad)} of 15 grid points are not converged" in text.splitlines()[1]
+    listed = [ln for ln in text.splitlines() if ln.startswith("#   ")]
+    assert sum(len(ln.split(":")[1].split()) for ln in listed) == len(bad)
+    back = bem.AeroTable.read_rosco(path)
+    np.testing.assert_allclose(back.cp, table.cp, atol=1e-6)
 
 
 # ---------------------------------------------------------------- configuration errors
@@ -275,7 +314,7 @@ def test_cli_point_overrides_and_unconverged_exit_code(capsys):
     rc = main(["bem", "point", "--wind", "10", "--rpm", "11.44", "--tilt", "0", "--shear", "0", "--json"])
     flat = json.loads(capsys.readouterr().out)
     assert rc == 0
-    rc = main(["bem", "point", "--wind", "-2", "--rpm", "11.44", "--json"])
+    rc = main(["bem", "point", "--wind", "10", "--rpm", "1", "--json"])     # TSR 0.66: root cylinders
     bad = json.loads(capsys.readouterr().out)
     assert rc == 1 and bad["converged"] is False
     assert flat["cp"] > 0.47
@@ -301,10 +340,66 @@ def test_cli_bad_values_are_config_errors(capsys, tmp_path):
     assert "shear_exponent" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("extra, option", [
+    (["--pitch", "1e6"], "--pitch"), (["--pitch", "-181"], "--pitch"), (["--yaw", "95"], "--yaw"),
+    (["--rpm", "1e6"], "--rpm"), (["--rpm", "40"], "--rpm"),            # 40 rpm: tip speed 264 m/s > Mach 0.6
+    (["--wind", "0"], "--wind"), (["--wind", "1e6"], "--wind"), (["--precone", "1e6"], "--precone"),
+    (["--tilt", "-90"], "--tilt"), (["--sectors", "0"], "--sectors"), (["--sectors", "100000"], "--sectors"),
+    (["--hub-height", "-1"], "--hub-height"),
+])
+def test_cli_point_range_checks(extra, option, capsys):
+    """--pitch 1e6 used to be solved (CP -3.5). Every operating-point and geometry option is range-checked
+    before the solve; the message names the option and the allowed range."""
+    argv = ["bem", "point", "--wind", "10", "--rpm", "11.44"]
+    for i in range(0, len(extra), 2):
+        if extra[i] in argv:
+            argv[argv.index(extra[i]) + 1] = extra[i + 1]
+        else:
+            argv += extra[i:i + 2]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"'{option}'" in err and ("must be in" in err or "expected" in err or "tip speed" in err), err
+    assert "Traceback" not in err
+
+
+def test_cli_point_valid_values_are_accepted(capsys):
+    assert main(["bem", "point", "--wind", "50", "--rpm", "0", "--pitch", "90", "--json"]) == 0   # parked, feathered
+    assert json.loads(capsys.readouterr().out)["converged"] is True
+    assert main(["bem", "point", "--wind", "10", "--rpm", "11.44", "--yaw", "-20", "--tilt", "0", "--shear", "0",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["converged"] is True
+    # the range ends are inputs, not errors (edge-on rotor: the solver reports non-convergence, exit 1)
+    assert main(["bem", "point", "--wind", "10", "--rpm", "11.44", "--yaw", "90", "--pitch", "-180"]) in (0, 1)
+
+
+def test_cli_surface_flags_unconverged_points(tmp_path, capsys):
+    """TSR <= 1.5 with the shipped tilt/shear leaves root-cylinder elements without a root: flagged in the
+    ROSCO file, the CSV, the JSON and a warning on stderr."""
+    rc = main(["bem", "surface", "--tsr", "0.5:3:6", "--pitch=0:10:3", "--out", str(tmp_path), "--json"])
+    out = json.loads(capsys.readouterr().out) if rc == 0 else None
+    err = capsys.readouterr().err
+    assert rc == 0
+    n_bad = out["unconverged_points"]
+    assert 0 < n_bad < 18 and len(out["unconverged"]) == n_bad
+    assert all(p["tsr"] <= 1.5 for p in out["unconverged"])
+    csv = np.loadtxt(tmp_path / "cp_ct_cq.csv", delimiter=",", skiprows=1)
+    assert int((csv[:, 5] == 0).sum()) == n_bad
+    text = (tmp_path / "Cp_Ct_Cq.txt").read_text()
+    assert f"WARNING: {n_bad} of 18 grid points" in text
+    _rosco_style_read(tmp_path / "Cp_Ct_Cq.txt")           # still a valid ROSCO file
+
+
+def test_cli_surface_warns_on_stderr(tmp_path, capfd):
+    rc = main(["bem", "surface", "--tsr", "0.5:3:6", "--pitch=0:10:3", "--out", str(tmp_path)])
+    err = capfd.readouterr().err
+    assert rc == 0 and "WARNING" in err and "Cp_Ct_Cq.txt" in err
+
+
 def test_cli_surface(tmp_path, capsys):
     rc = main(["bem", "surface", "--tsr", "5:10:6", "--pitch=-1:2:4", "--out", str(tmp_path), "--json"])
     out = json.loads(capsys.readouterr().out)
     assert rc == 0
+    assert out["unconverged_points"] == 0
     assert out["cp_max"] == pytest.approx(0.46, abs=0.01) and out["grid"] == [6, 4]
     data = np.loadtxt(tmp_path / "cp_ct_cq.csv", delimiter=",", skiprows=1)
     assert data.shape == (24, 6)
@@ -454,3 +549,24 @@ def test_numba_kernels_work_without_a_writable_cache():
     run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.startswith("ok")
+
+
+# ---------------------------------------------------------------- benchmark script runs on the project's Python
+def test_bench_bem_runs_on_the_project_venv_when_invoked_directly():
+    """``scripts/bench_bem`` used to start with ``#!/usr/bin/env python3``: the first python3 on PATH
+    (system Python: no numpy, no numba). Run as shipped, with a PATH whose python3 is the system one,
+    it must re-execute itself with ``.venv/bin/python`` and say which Python and backend it used."""
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    venv = os.path.join(repo, ".venv", "bin", "python")
+    if not os.access(venv, os.X_OK):
+        pytest.skip("no .venv in this checkout")
+    want = subprocess.run([venv, "-c", "import sys; print(sys.prefix)"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    env = dict(os.environ, PATH="/usr/bin:/bin")
+    r = subprocess.run([os.path.join(repo, "scripts", "bench_bem"), "--which", "--json"], capture_output=True,
+                       text=True, env=env, cwd="/", timeout=120)
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)["runtime"]
+    assert info["prefix"] == want
+    assert info["backend"] == bem.default_backend() == BladeElementMomentum.from_config(None).backend
+    assert "BEM backend: " + info["backend"] in r.stderr and info["python"] in r.stderr

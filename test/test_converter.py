@@ -6,6 +6,8 @@ import control
 import numpy as np
 import pytest
 
+from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.params import ConfigError
 from flightwind_ros.turbine import converter as conv
 from flightwind_ros.turbine.grid_interface import GridInterface
 
@@ -157,3 +159,64 @@ def test_gsc_full_model_margin_with_filtered_voltage_feedforward():
     assert all(pm > 45.0 for pm in m["neg_phase_margin_deg"])
     raw = GridInterface.from_config(None, overrides={"gsc.vt_filter_hz": 0.0}).complex_vector_loop(RATED_W, "gsc")
     assert raw["pos_phase_margin_deg"][0] < 45.0
+
+
+# ---------------------------------------------------------------- design rules enforced at construction
+@pytest.mark.parametrize("bandwidth_hz, failing", [(20.0, "bandwidth"), (400.0, "phase margin")])
+def test_slow_or_underdamped_rsc_current_loop_is_rejected(bandwidth_hz, failing):
+    """rsc.bandwidth_hz 20 used to be accepted silently. The rule (>= 100 Hz, PM > 45 deg) is checked on the
+    linearised sampled loop with python-control; 20 Hz fails the bandwidth, 400 Hz (IMC, 1.5-sample delay:
+    PM ~ 90 - 360 f Ts 1.5) the phase margin. The error names both figures, computed here independently."""
+    ref = GridInterface.from_config(None)
+    gains = conv.imc_current_pi(bandwidth_hz, ref.lr_transient, ref.p.rr, ref.p.omega_b)
+    loop, closed = conv.current_loop_discrete(ref.lr_transient, ref.p.rr, ref.p.omega_b, gains, ref.ts)
+    gm, pm, wcg, wcp = control.margin(loop)
+    bw_hz = conv.bandwidth_rad_s(closed) / (2 * math.pi)
+    assert (bw_hz < 100.0) if failing == "bandwidth" else (pm <= 45.0)
+    with pytest.raises(ConfigError, match="rsc.bandwidth_hz") as e:
+        GridInterface.from_config(None, {"rsc.bandwidth_hz": bandwidth_hz})
+    msg = str(e.value)
+    assert f"bandwidth {bw_hz:.1f} Hz" in msg and f"phase margin {pm:.1f} deg" in msg, msg
+    assert "dfig.yaml" in msg
+    GridInterface.from_config(None, {"rsc.bandwidth_hz": 100.0})      # 100 Hz design: -3 dB 136 Hz, PM 76.5 deg
+
+
+def test_controller_step_must_be_a_multiple_of_the_converter_period(gi):
+    """dt = 0.0123 s is 49.2 control periods of 0.25 ms: step used to advance round(49.2) = 49 periods."""
+    assert gi.check_step(0.01) == 40
+    with pytest.raises(ConfigError, match=r"controller.dt_s.*0.0123.*integer multiple.*0.00025"):
+        gi.check_step(0.0123)
+    with pytest.raises(ConfigError, match="integer multiple"):
+        gi.check_step(0.0001)                                   # less than one period
+    g = GridInterface.from_config(None)
+    w = 1173.7 * math.pi / 30
+    g.reset(w, 43093.55)
+    with pytest.raises(SimulationError, match=r"dt_s = 0.0123.*not an integer multiple.*0.00025"):
+        g.step(0.0123, w, 43093.55)
+    t0 = g.t
+    g.step(0.0125, w, 43093.55)                                 # 50 periods: fine, advances exactly 12.5 ms
+    assert g.t - t0 == pytest.approx(0.0125, abs=1e-12)
+
+
+def test_tune_grid_prints_a_verdict_per_loop(capsys):
+    from flightwind_ros.cli import main
+    from flightwind_ros.turbine.electrical_cli import tune_grid
+
+    r = tune_grid(None, bench=False)
+    for name in ("rsc", "gsc"):
+        v = r["loops"][name]["verdict"]
+        assert v["pass"] and r["loops"][name]["bandwidth_hz"] >= 100.0 and r["loops"][name]["phase_margin_deg"] > 45.0
+        assert r["loops"][name]["full_model_pos_verdict"]["pass"]
+    assert r["loops"]["dc_link"]["verdict"]["pass"]
+    rsc = r["loops"]["rsc"]
+    # the low negative-sequence margin sits at the stator natural-flux resonance, a stable closed-loop pole
+    # near -f_s (50 Hz), below the 50 Hz synchronous frequency (the rotor-speed-dependent natural-flux mode)
+    assert min(rsc["full_model_neg_phase_margin_deg"]) < 45.0
+    assert rsc["full_model_least_damped_pole_hz"] == pytest.approx(rsc["full_model_neg_crossover_hz"][0], abs=1.0)
+    assert 45.0 < rsc["full_model_least_damped_pole_hz"] < 50.0 and rsc["full_model_closed_loop_stable"]
+    assert rsc["full_model_neg_min_return_difference"] == pytest.approx(
+        2 * math.sin(math.radians(min(rsc["full_model_neg_phase_margin_deg"])) / 2), abs=0.05)
+    assert main(["tune", "grid", "--no-bench"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("PASS") >= 3 and "FAIL" not in out
+    assert "natural-flux" in out and "not the current-loop margin" in out

@@ -90,3 +90,24 @@ def test_wind_interface():
     np.testing.assert_allclose(dw.velocity(0.0, (0, 0, 20.0)), v[0])
     both = SumWind([ConstantWind((1, 0, 0)), StepWind((0, 1, 0), 1.0)])
     np.testing.assert_allclose(both.velocity(2.0, (0, 0, 0)), (1, 1, 0))
+
+
+def test_scalar_fast_path_equals_the_matrix_recursion():
+    """The float-scalar step (noise drawn in blocks) is the exact recursion x ← A_d x + L_d n, y = C x with the
+    normals drawn one call at a time from the same seed (the matrix form the variance test validates)."""
+    d = DrydenTurbulence(W20_MODERATE_M_S, seed=11)
+    got = np.array([d.sample(0.01, 12.0, 5.0) for _ in range(6000)])       # > one 4096-normal block
+    ch = d.channels(0.01, 12.0, 5.0)
+    rng = np.random.default_rng(11)
+    x = [np.linalg.cholesky(c.stationary_cov) @ rng.standard_normal(c.n) for c in ch]
+    ref = np.empty_like(got)
+    for k in range(len(got)):
+        for i, c in enumerate(ch):
+            x[i] = c.Ad @ x[i] + c.Ld @ rng.standard_normal(c.n)
+            ref[k, i] = (c.C @ x[i])[0]
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)
+    w = DrydenWind((3.0, 4.0, 0.0), seed=4)
+    w2 = DrydenWind((3.0, 4.0, 0.0), seed=4)
+    for k in range(300):
+        t = k * 0.004
+        assert w.velocity_tuple(t, (0, 0, 8.0)) == tuple(w2.velocity(t, (0, 0, 8.0)))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from flightwind_ros.analysis import grid_metrics as gm
-from analysis_helpers import grid_run
+from analysis_helpers import grid_run, rise_time_one_cycle_mean
 
 
 def test_lvrt_curve_gb_t_19963():
@@ -24,20 +24,57 @@ def test_iq_requirement():
 def test_dip_detection_and_first_order_response_time():
     dt, tau = 0.001, 0.02
     t, g = grid_run(duration_s=3.0, dt=dt, dip_start=1.0, dip_len=0.5, v_dip=0.3, tau_iq=tau)
-    dips = gm.find_dips(t, g["v_rms_pu"])
+    tv = t + dt                                   # the instants the samples describe (end of each step)
+    dips = gm.find_dips(tv, g["v_grid_pu"])
     assert len(dips) == 1
     d = dips[0]
-    assert d.t_start == pytest.approx(1.0) and d.duration_s == pytest.approx(0.5, abs=2 * dt)
-    assert d.v_residual == pytest.approx(0.3)
-    rc = gm.reactive_current_response(t, g["v_rms_pu"], g["i_q_pu"], d)
-    # first-order lag reaches 90 % after tau ln 10 = 46.05 ms (to one sample)
-    assert rc["response_time_s"] == pytest.approx(tau * math.log(10), abs=1.5 * dt)
-    assert rc["compliant"]
-    slow = gm.reactive_current_response(*grid_run(3.0, dt, 1.0, 0.5, 0.3, 0.05)[0:1],
-                                        grid_run(3.0, dt, 1.0, 0.5, 0.3, 0.05)[1]["v_rms_pu"],
-                                        grid_run(3.0, dt, 1.0, 0.5, 0.3, 0.05)[1]["i_q_pu"], d)
-    assert slow["response_time_s"] == pytest.approx(0.05 * math.log(10), abs=1.5 * dt)
-    assert not slow["compliant"]  # 115 ms > 75 ms
+    assert d.t_start == pytest.approx(1.0) and d.duration_s == pytest.approx(0.5, abs=1e-9)
+    assert d.v_residual == pytest.approx(0.3) and d.v_min == pytest.approx(0.3)
+    # the lagging 0.1 s RMS starts the dip late and ends it late: what the analysis no longer uses
+    lag = gm.find_dips(tv, g["v_rms_pu"])[0]
+    assert lag.t_start - 1.0 > 0.005 and lag.t_end - 1.5 > 0.05
+    rc = gm.reactive_current_response(tv, g["v_grid_pu"], g["i_q_pu"], d, settling=False)
+    # first-order lag judged on one-cycle means: analytic 56.9 ms for tau = 20 ms (tau ln 10 = 46 ms unfiltered)
+    assert rc["rise_time_s"] == pytest.approx(rise_time_one_cycle_mean(tau, dt), abs=1e-9)
+    assert rc["rise_time_s"] == pytest.approx(tau * math.log(10 * tau * (math.exp(0.02 / tau) - 1) / 0.02),
+                                              abs=1.5 * dt)
+    assert rc["response_s"] == rc["rise_time_s"] and rc["compliant"] and rc["law_mean_pu"] == pytest.approx(0.9)
+    assert rc["curve_compliant"] and rc["above_curve"]
+    t2, g2 = grid_run(3.0, dt, 1.0, 0.5, 0.3, 0.03)
+    slow = gm.reactive_current_response(t2 + dt, g2["v_grid_pu"], g2["i_q_pu"], d, settling=False)
+    assert slow["rise_time_s"] == pytest.approx(rise_time_one_cycle_mean(0.03, dt), abs=1e-9)  # 80 ms
+    assert not slow["compliant"]  # 80 ms > 75 ms
+    # a current that never reaches 90 % of the law: rise time infinite, level fails
+    weak = gm.reactive_current_response(tv, g["v_grid_pu"], 0.7 * g["i_q_pu"], d, settling=False)
+    assert weak["rise_time_s"] == math.inf and not weak["level_ok"] and not weak["compliant"]
+
+
+def test_judgement_is_the_core_judge():
+    """With the run's own law the dip is judged by turbine.lvrt.judge_ride_through (rise and settling)."""
+    from flightwind_ros.turbine.lvrt import LVRTSettings, judge_ride_through
+
+    dt = 0.002
+    t, g = grid_run(duration_s=3.0, dt=dt, dip_start=1.0, dip_len=0.5, v_dip=0.3, tau_iq=0.01)
+    tv = t + dt
+    s = LVRTSettings(k_factor=1.5, iq_max_pu=1.05)   # the core's law at the GB/T gain: 0.9 pu at 0.3 pu
+    tr = np.zeros(t.size)
+    tr[tv > 2.0] = 1.0                               # trips 0.5 s after the clearance: not allowed
+    d = gm.find_dips(tv, g["v_grid_pu"])[0]
+    rc = gm.reactive_current_response(tv, g["v_grid_pu"], g["i_q_pu"], d, s, tripped=tr)
+    core = judge_ride_through(tv, g["v_grid_pu"], tr > 0.5, g["i_q_pu"], 1.0, s, dip_end_s=1.5)
+    for k in ("curve_compliant", "above_curve", "min_margin_pu", "rise_time_s", "response_time_s", "response_ok"):
+        assert rc[k] == core[k], k
+    assert rc["curve_compliant"] is False and rc["settling_judged"]
+    assert rc["response_s"] == max(core["rise_time_s"], core["response_time_s"])
+
+
+def test_dips_within_the_hysteresis_band_are_not_lvrt_events():
+    t = np.arange(0.0, 2.0, 0.01)
+    v = np.ones_like(t)
+    v[(t >= 0.5) & (t < 1.0)] = 0.2
+    v[(t >= 1.02) & (t < 1.04)] = 0.895      # the terminal voltage's post-clearance swing
+    dips = gm.find_dips(t, v)
+    assert len(dips) == 1 and dips[0].t_start == pytest.approx(0.5) and dips[0].t_end == pytest.approx(1.0)
 
 
 def test_lvrt_timeline_flags_trip_above_curve():
@@ -62,7 +99,7 @@ def test_lvrt_timeline_flags_trip_above_curve():
 
 def test_dip_metrics_pre_and_during():
     t, g = grid_run(duration_s=3.0, dt=0.001, dip_start=1.0, dip_len=0.5, v_dip=0.3, p_w=4e6)
-    d = gm.find_dips(t, g["v_rms_pu"])[0]
+    d = gm.find_dips(t, g["v_grid_pu"])[0]
     m = gm.dip_metrics(t, {"p_grid_w": g["p_grid_w"], "v_rms_pu": g["v_rms_pu"]}, d)
     assert m["p_grid_w"]["pre"] == pytest.approx(4e6)
     assert m["p_grid_w"]["min"] == pytest.approx(1.2e6)
@@ -76,15 +113,32 @@ def test_curve_and_limit_from_run_info():
                                          "lvrt.curve_voltage_pu": [0.2, 0.2, 0.9], "lvrt.response_time_s": 0.06}}}
     code = grid_analysis.grid_code(info)
     assert code["curve"] == ((0.0, 0.2), (0.625, 0.2), (3.0, 0.9)) and code["response_limit_s"] == 0.06
-    assert grid_analysis.grid_code({})["curve"] == gm.GB_T_19963_LVRT
-    t, g = grid_run(duration_s=3.0, dt=0.001, dip_start=1.0, tau_iq=0.022)  # 90 % after 50.7 ms
-    g["t"] = t
-    strict = grid_analysis.criteria(grid_analysis.metrics(g, info))
-    loose = grid_analysis.criteria(grid_analysis.metrics(g, {}))
-    resp = lambda rows: next(r for r in rows if "response" in r["name"])  # noqa: E731
-    assert resp(loose)["passed"] and resp(loose)["limit"] == pytest.approx(75.0)
-    assert resp(strict)["passed"] and resp(strict)["limit"] == pytest.approx(60.0)
-    t2, g2 = grid_run(duration_s=3.0, dt=0.001, dip_start=1.0, tau_iq=0.03)  # 69 ms: passes 75, fails 60
-    g2["t"] = t2
-    assert resp(grid_analysis.criteria(grid_analysis.metrics(g2, {})))["passed"]
-    assert not resp(grid_analysis.criteria(grid_analysis.metrics(g2, info)))["passed"]
+    assert code["name"] == "the run's LVRT curve (run_info)"
+    # the run states a curve but no law: the LVRT model's defaults (k = 2, knee 0.9, cap 1.0 pu)
+    assert code["settings"].k_factor == 2.0 and "defaults" in code["sources"]["law"]
+    gb = grid_analysis.grid_code({})
+    assert gb["curve"] == gm.GB_T_19963_LVRT and gb["response_limit_s"] == 0.075 and gb["name"] == "GB/T 19963-2011"
+    assert gb["law"] == "Iq = min(1.5 (0.9 - Ut), 1.05) pu" and not gb["settling"]
+    # nested ros__parameters layout and the law from run_info
+    nested = grid_analysis.grid_code({"nodes": {"g": {"params": {"lvrt": {"k_factor": 1.5, "iq_max_pu": 1.05}}}}})
+    assert nested["settings"].k_factor == 1.5 and nested["sources"]["law"] == "the run's lvrt.* (run_info)"
+    assert nested["name"] == "GB/T 19963-2011"                     # no curve stated: the default curve
+
+    def judged(tau, run_info):
+        t, g = grid_run(duration_s=3.0, dt=0.001, dip_start=1.0, tau_iq=tau)
+        g["t"] = t
+        m = grid_analysis.metrics(g, run_info)
+        assert m["sample_time"].startswith("stamp + 1 ms")        # averaged-model convention
+        assert m["dips"][0]["t_start_s"] == pytest.approx(1.0)
+        return next(r for r in grid_analysis.criteria(m) if "response" in r["name"])
+
+    # k = 1.5, cap 1.05: the same law as GB/T for this dip (0.9 pu at 0.3 pu), different limits
+    info_law = {"nodes": {"grid_interface": dict(info["nodes"]["grid_interface"], **{"lvrt.k_factor": 1.5,
+                                                                                     "lvrt.iq_max_pu": 1.05})}}
+    fast = 0.015                                  # 45.6 ms analytic (one-cycle means)
+    assert judged(fast, {})["passed"] and judged(fast, {})["limit"] == pytest.approx(75.0)
+    assert judged(fast, info_law)["passed"] and judged(fast, info_law)["limit"] == pytest.approx(60.0)
+    mid = 0.025                                   # 68.2 ms: passes 75, fails 60
+    r = judged(mid, {})
+    assert r["passed"] and r["value"] == pytest.approx(1e3 * rise_time_one_cycle_mean(mid, 0.001), abs=1e-6)
+    assert not judged(mid, info_law)["passed"]

@@ -166,3 +166,112 @@ def test_payload_endurance_runs_to_reserve():
     assert m["stopped"] and m["final_soc"] <= 0.21 and max(m["tracking_max_m"].values()) < 0.05
     e = m["endurance"]
     assert e["hover_time_min"] == pytest.approx(e["analytic_hover_time_min"], rel=0.01)
+
+
+# ---- CLI and scenario input validation ------------------------------------------------------------------
+@pytest.mark.parametrize("argv,named,allowed", [
+    (["--duration", "-5"], "'--duration' = -5.0", "finite number of simulated seconds in [0.02, 36000]"),
+    (["--duration", "0"], "'--duration' = 0.0", "finite number of simulated seconds in [0.02, 36000]"),
+    (["--duration", "nan"], "'--duration' = nan", "finite number"),
+    (["--duration", "inf"], "'--duration' = inf", "finite number"),
+    (["--duration", "0.001"], "'--duration' = 0.001", "at least two samples of the 100 Hz log"),
+    (["--out", "/proc/nope"], "'--out' = '/proc/nope'", "directory that can be created and written"),
+])
+def test_cli_bad_inputs_exit_2_with_a_clear_message(capsys, argv, named, allowed):
+    from flightwind_ros.cli import main
+
+    assert main(["sim", "quad", "--scenario", "quad_hover"] + argv) == 2
+    err = capsys.readouterr().err
+    assert "configuration error" in err and named in err and allowed in err, err
+    assert "Traceback" not in err
+
+
+def test_duration_shorter_than_the_disturbance_window_is_rejected(capsys):
+    from flightwind_ros.cli import main
+
+    assert main(["sim", "quad", "--scenario", "quad_wind_step", "--duration", "1.5"]) == 2
+    assert "outlast scenario.disturbance_time_s = 2.0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("section,values,key", [
+    ("trajectory", {"start_m": [0.0, 0.0, -5.0]}, "trajectory.start_m"),
+    ("trajectory", {"preset": "step", "end_m": [1.0, 0.0, -0.5]}, "trajectory.end_m"),
+    ("trajectory", {"preset": "waypoints", "waypoints_m": [0, 0, 1, 2, 0, -1], "waypoint_times_s": [0, 4]},
+     "trajectory.waypoints_m"),
+    ("scenario", {"metrics_start_s": 12.0}, "scenario.metrics_start_s"),
+    ("scenario", {"disturbance_time_s": 10.0}, "scenario.disturbance_time_s"),
+])
+def test_physically_impossible_scenarios_rejected(section, values, key):
+    """A start in the ground used to run (the contact spring threw the vehicle 58 m up) and exit 0."""
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as exc:
+        load_scenario(sc("quad_hover"), overrides={section: values})
+    if section == "trajectory":
+        assert "below the ground plane" in str(exc.value)
+
+
+def test_reference_spline_below_ground_rejected():
+    """Waypoints at z = 0 whose interpolating quintic dips below the ground between them."""
+    ov = {"trajectory": {"preset": "waypoints", "waypoints_m": [0, 0, 0.0, 1, 0, 0.0, 2, 0, 0.0, 3, 0, 1.0],
+                         "waypoint_times_s": [0, 2, 4, 6]}}
+    with pytest.raises(ConfigError, match="reference goes below the ground plane"):
+        run_scenario(sc("quad_hover"), duration_s=0.1, overrides=ov)
+
+
+# ---- loop margins -----------------------------------------------------------------------------------------
+def test_tune_reports_both_gain_margins_of_the_conditionally_stable_loops(capsys):
+    """python-control's margin() gave the yaw loop's -32.6 dB (its lower margin) unexplained. Both margins are
+    checked against the closed loop: scaling L by the margin ± 10 % crosses from stable to unstable."""
+    import control
+
+    from flightwind_ros.cli import main
+    from flightwind_ros.quad.controller import attitude_loop_transfer_functions
+    from flightwind_ros.quad.sim_cli import tune_report
+
+    a = tune_report("quad_figure8")
+    loops = attitude_loop_transfer_functions(load_controller_params(), load_vehicle())
+
+    def stable(loop, k):
+        return bool(np.all(np.real(control.poles(control.feedback(k * loop, 1))) < 0))
+
+    for ax in ("roll", "yaw"):
+        d = a["inner"][ax]
+        assert d["conditionally_stable"] and d["gain_margin_upper_db"] > 20 and d["gain_margin_lower_db"] < -20
+        assert d["gain_margin_db"] in (d["gain_margin_upper_db"], d["gain_margin_lower_db"])
+        up, lo = 10 ** (d["gain_margin_upper_db"] / 20), 10 ** (d["gain_margin_lower_db"] / 20)
+        L = loops[ax]
+        assert stable(L, 1.0) and stable(L, 0.9 * up) and not stable(L, 1.1 * up)
+        assert stable(L, 1.1 * lo) and not stable(L, 0.9 * lo)
+        assert 0 < d["stability_margin"] < 1
+    assert a["inner"]["yaw"]["gain_margin_db"] == pytest.approx(a["inner"]["yaw"]["gain_margin_lower_db"])
+    assert "conditionally stable" in a["gain_margin_note"]
+    assert main(["tune", "quad"]) == 0
+    text = capsys.readouterr().out
+    assert "lower gain margin of a conditionally stable loop" in text and "-32.6 dB" in text
+
+
+# ---- reproducibility and speed figures ---------------------------------------------------------------------
+def test_seeded_closed_loop_run_is_reproducible():
+    """Sensors, GPS delay, Dryden turbulence and estimator in the loop: the same seed gives identical arrays
+    (both runs in one process, and a fresh QuadSim), another seed different ones."""
+    from flightwind_ros.quad.sim import QuadSim
+
+    def run(seed):
+        return run_scenario(sc("quad_figure8_dryden"), duration_s=3.0, overrides={"scenario": {"seed": seed}}).data
+
+    a, b, c = run(4), run(4), run(5)
+    s = QuadSim(load_scenario(sc("quad_figure8_dryden"), {"scenario": {"seed": 4}}))
+    s.run(1.0)
+    d = s.run(3.0).data          # a second run of the same object restarts every random stream
+    for col in ("x_m", "z_m", "qx", "est_x_m", "u1", "wind_x_m_s", "battery_v"):
+        np.testing.assert_array_equal(a[col], b[col], err_msg=col)
+        np.testing.assert_array_equal(a[col], d[col], err_msg=col)
+    for col in ("est_x_m", "wind_x_m_s", "x_m"):
+        assert np.max(np.abs(a[col] - c[col])) > 1e-4, col
+
+
+def test_metrics_report_loop_and_wall_real_time_factors():
+    m = run_scenario(sc("quad_hover"), duration_s=1.0).metrics
+    assert m["real_time_factor"] == pytest.approx(m["sim_duration_s"] / m["wall_time_s"])
+    total = m["setup_s"] + m["kernel_load_s"] + m["wall_time_s"] + m["metrics_s"]
+    assert m["real_time_factor_wall"] == pytest.approx(m["sim_duration_s"] / total)
+    assert m["real_time_factor_wall"] < m["real_time_factor"] and "warm_up" in m["real_time_factor_note"]

@@ -14,6 +14,7 @@ the controller: 5 MW ± 0.5 %.
 """
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -250,6 +251,11 @@ def test_cli_json(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["scenario"] == "turbine_gust" and out["real_time_factor"] > 0
     assert (tmp_path / "metrics.json").exists()
+    # real_time_factor: the loop only; real_time_factor_wall: set-up (tables, controller design) included
+    assert out["setup_s"] > 0 and out["real_time_factor_wall"] < out["real_time_factor"]
+    assert out["real_time_factor"] == pytest.approx(5.0 / out["wall_s"], rel=1e-9)
+    assert out["real_time_factor_wall"] == pytest.approx(5.0 / (out["wall_s"] + out["setup_s"]), rel=1e-9)
+    assert "loop only" in out["real_time_factor_note"]
 
 
 # ----------------------------------------------------------------- bad files
@@ -283,3 +289,153 @@ def test_scenario_loader(tmp_path):
     p.write_text("scenario:\n  duration_s: -3\n")
     with pytest.raises(ConfigError, match="scenario.duration_s"):
         load_scenario(p)
+
+
+# ----------------------------------------------------------------- rated point
+# [J09] Table 1-1: rated wind 11.4 m/s, rated rotor speed 12.1 rpm, 5 MW electrical (94.4 % generator).
+# Tolerance on the rated wind: at rated power and rated speed V^3 CP(V) is fixed, so a relative CP error e
+# moves the rated wind by (1 + e)^(1/3) - 1. The issue accepts the BEM within 0.2 MW of the CCBlade table;
+# at the 5.297 MW rated shaft power that is e = 3.8 %, i.e. 1.25 % = 0.142 m/s in the rated wind.
+PUBLISHED_RATED_WIND_M_S = 11.4
+RATED_WIND_TOL_M_S = PUBLISHED_RATED_WIND_M_S * ((1.0 + 0.2e6 / 5.29661e6) ** (1.0 / 3.0) - 1.0)
+
+
+@pytest.fixture(scope="module")
+def uniform_table():
+    """The same rotor without shear and tilt (Jonkman's CP max 0.482 is for uniform inflow, no tilt)."""
+    from flightwind_ros.turbine.bem import BladeElementMomentum
+
+    rot = BladeElementMomentum.from_config(None, overrides={"shear_exponent": 0.0, "tilt_deg": 0.0})
+    return rot, rot.aero_table()
+
+
+def test_model_rated_wind_speed_against_the_published_one(rotor_table, uniform_table):
+    from flightwind_ros.turbine.sim import rated_wind_speed, steady_operating_point
+
+    params = load_turbine_params()
+    out = {}
+    for name, (rot, table) in (("shipped", rotor_table), ("uniform", uniform_table)):
+        r = rated_wind_speed(table, params, rot.radius_m, rot.rho)
+        out[name] = r
+        assert r.wind_m_s == pytest.approx(PUBLISHED_RATED_WIND_M_S, abs=RATED_WIND_TOL_M_S), name
+        assert r.omega_rotor_rad_s * 30 / math.pi == pytest.approx(12.1, abs=0.001)
+        # it is where 5 MW is *first* reached: just below, region 2.5 and less; just above, region 3 and 5 MW
+        below = steady_operating_point(table, params, r.wind_m_s - 1e-3)
+        above = steady_operating_point(table, params, r.wind_m_s + 1e-3)
+        p_el = lambda op: 0.944 * op.gen_torque_nm * op.omega_rotor_rad_s * 97.0  # noqa: E731
+        assert below.region < 3 and p_el(below) < 5.0e6 * (1 - 1e-3)
+        assert above.region == 3 and p_el(above) == pytest.approx(5.0e6, rel=1e-6)
+    # shear 0.2 + 5 deg tilt cost CP at the rated TSR: the shipped rotor reaches rated above 11.4 m/s,
+    # the uniform-inflow rotor (Jonkman's CP conditions) at ~11.4 m/s
+    assert out["shipped"].wind_m_s > PUBLISHED_RATED_WIND_M_S > out["uniform"].wind_m_s - 0.01
+    assert abs(out["uniform"].wind_m_s - PUBLISHED_RATED_WIND_M_S) < abs(out["shipped"].wind_m_s - PUBLISHED_RATED_WIND_M_S)
+    # consistency with the power law: same rated shaft power -> V_s / V_u = (CP_u / CP_s(at the shipped TSR))^(1/3)
+    rot_u, table_u = uniform_table
+    cp_u_at_s = table_u.coefficients(out["shipped"].tsr, 0.0)[0]
+    assert out["uniform"].cp * out["uniform"].wind_m_s ** 3 == pytest.approx(out["shipped"].cp * out["shipped"].wind_m_s ** 3,
+                                                                             rel=1e-6)
+    assert cp_u_at_s > out["shipped"].cp
+    # the 4.87 MW the power curve shows at 11.4 m/s is the region-2.5 equilibrium below the model's rated wind
+    op = steady_operating_point(rotor_table[1], params, 11.4)
+    assert op.region == 2.5 and 0.944 * op.gen_torque_nm * op.omega_rotor_rad_s * 97 == pytest.approx(4.87e6, rel=0.005)
+
+
+def test_rated_power_held_from_the_model_rated_wind_up(rotor_table):
+    """Closed loop from a perturbed start (-5 % speed, -2 deg pitch): 5 MW +- 0.5 % at every wind from the
+    model's rated wind (first point 5 mm/s above it) to cut-out."""
+    from flightwind_ros.turbine.sim import rated_wind_speed
+
+    rot, table = rotor_table
+    params = load_turbine_params()
+    vr = rated_wind_speed(table, params, rot.radius_m, rot.rho).wind_m_s
+    winds = [vr + 0.005, vr + 0.1, 11.75, 12.5, 13.0, 15.0, 18.0, 22.0, 25.0]
+    rows, _ = power_curve(params, table, winds, settle_s=150.0, average_s=20.0, rotor_radius_m=rot.radius_m)
+    for r in rows:
+        assert r["rotor_rpm_std"] < 0.01, r
+        assert r["power_elec_w"] == pytest.approx(5.0e6, rel=0.005), r
+        assert 11.95 < r["rotor_rpm"] < 12.11, r
+
+
+# ----------------------------------------------------------------- outputs, CLI checks
+def test_power_curve_scenario_writes_each_operating_point_series(tmp_path):
+    p = tmp_path / "pc.yaml"
+    p.write_text("scenario:\n  name: pc\n  kind: power_curve\n  turbine_file: "
+                 f"{load_turbine_params().source}\npower_curve:\n  winds_m_s: [7.0, 14.0, 20.0]\n  settle_s: 5.0\n"
+                 "  average_s: 2.0\n")
+    m = run_scenario(load_scenario(p), out_dir=tmp_path / "out")
+    files = m["outputs"]["operating_point_series"]
+    assert [Path(f).name for f in files] == ["timeseries_v07.00.npz", "timeseries_v14.00.npz", "timeseries_v20.00.npz"]
+    saved = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert saved["outputs"]["operating_point_series"] == files
+    assert saved["rated_point"]["wind_m_s"] == pytest.approx(11.4, abs=RATED_WIND_TOL_M_S)
+    for row, f in zip(saved["power_curve"], files):
+        assert row["timeseries"] == Path(f).name
+        d = np.load(f)
+        assert d["t_s"][-1] == pytest.approx(7.0) and len(d["t_s"]) == 701
+        assert np.all(d["wind_m_s"] == row["wind_m_s"])
+        # the row is the mean of the series' last average_s
+        sel = d["t_s"] >= d["t_s"][-1] - 2.0
+        assert row["power_elec_w"] == pytest.approx(float(np.mean(d["power_elec_w"][sel])), rel=1e-12)
+    sc = load_scenario(p)
+    m = run_scenario(sc, out_dir=tmp_path / "csv", fmt="csv")
+    assert all(Path(f).suffix == ".csv" and Path(f).exists() for f in m["outputs"]["operating_point_series"])
+
+
+@pytest.mark.parametrize("value", ["-4", "nan", "0", "inf", "abc"])
+def test_cli_rejects_bad_durations(value, capsys):
+    from flightwind_ros.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["sim", "turbine", "--scenario", "config/scenarios/turbine_gust.yaml", "--duration", value])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--duration" in err and "Traceback" not in err
+
+
+def test_bad_durations_and_outputs_are_config_errors(tmp_path, capsys):
+    from flightwind_ros.cli import main
+
+    sc = load_scenario("config/scenarios/turbine_gust.yaml")
+    for bad in (0.0, -4.0, float("nan"), 0.001):
+        with pytest.raises(ConfigError, match="duration_s"):
+            run_scenario(sc, duration_s=bad)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    rc = main(["sim", "turbine", "--scenario", "config/scenarios/turbine_gust.yaml", "--duration", "1",
+               "--out", str(blocker / "sub")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err
+
+
+def test_controller_step_not_a_multiple_of_the_converter_period_is_rejected():
+    from flightwind_ros.turbine.grid_interface import GridInterface
+    from flightwind_ros.turbine.sim import GridGenerator
+    from flightwind_ros.wind.deterministic import SteadyWind
+
+    params = default_turbine_params({"controller.dt_s": 0.0123})
+    with pytest.raises(ConfigError, match=r"controller.dt_s.*0.0123.*integer multiple"):
+        TurbineSimulation(params, None, SteadyWind(10.0), generator=GridGenerator(GridInterface.from_config(None)))
+    TurbineSimulation(default_turbine_params({"controller.dt_s": 0.0125}), None, SteadyWind(10.0),
+                      generator=GridGenerator(GridInterface.from_config(None)))
+    TurbineSimulation(params, None, SteadyWind(10.0))           # the ideal generator has no converter period
+
+
+def test_bench_turbine_runs_on_the_project_venv_when_invoked_directly():
+    """Same polyglot header as scripts/bench_bem: with the system python3 first on PATH it must still
+    run on .venv/bin/python (numba available) and report the interpreter and BEM backend."""
+    import os
+    import subprocess
+
+    repo = Path(__file__).resolve().parents[1]
+    venv = repo / ".venv" / "bin" / "python"
+    if not os.access(venv, os.X_OK):
+        pytest.skip("no .venv in this checkout")
+    want = subprocess.run([str(venv), "-c", "import sys; print(sys.prefix)"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    r = subprocess.run([str(repo / "scripts" / "bench_turbine"), "--which", "--json"], capture_output=True, text=True,
+                       env=dict(os.environ, PATH="/usr/bin:/bin"), cwd="/", timeout=120)
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)["runtime"]
+    assert info["prefix"] == want and info["backend"] == load_rotor(load_turbine_params())[0].backend
+    assert "BEM backend: " + info["backend"] in r.stderr

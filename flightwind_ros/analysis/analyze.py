@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import time
 from pathlib import Path
 from typing import Sequence
@@ -17,11 +18,72 @@ from typing import Sequence
 import numpy as np
 
 from . import grid_analysis, plots, quad_analysis, report, timing, turbine_analysis
-from .bag_reader import BagData, BagError, load_bag
+from .bag_reader import BagData, BagError, bag_topics, load_bag
 
 log = logging.getLogger("flightwind.analysis")
 
-__all__ = ["analyze_bag", "analyze_loaded", "compare_bags", "export_bag", "BagError"]
+__all__ = ["analyze_bag", "analyze_loaded", "compare_bags", "export_bag", "BagError", "OutputError", "TopicError"]
+
+
+class OutputError(RuntimeError):
+    """The output folder cannot be created or written (the CLI prints it and exits with code 2)."""
+
+
+class TopicError(ValueError):
+    """Topics asked for are not in the bag (the CLI prints them and the available ones, exit code 2)."""
+
+    def __init__(self, bag, missing, available):
+        self.missing, self.available = list(missing), sorted(available)
+        super().__init__(f"{bag}: topic(s) not in the bag: {', '.join(self.missing)}; the bag has: "
+                         f"{', '.join(self.available) or 'no topic'}")
+
+
+def _remove_created(created: list[Path]) -> None:
+    for d in reversed(created):
+        try:
+            d.rmdir()
+        except OSError:
+            break
+
+
+def prepare_output_dir(path: str | Path) -> tuple[Path, list[Path]]:
+    """Create ``path`` (with parents) and check it is a writable folder; returns (path, folders created).
+
+    Raises :class:`OutputError` naming the folder and the reason (nothing is left behind)."""
+    p = Path(path)
+    missing = []
+    q = p
+    while not q.exists() and q != q.parent:
+        missing.append(q)
+        q = q.parent
+    created: list[Path] = []
+    try:
+        for d in reversed(missing):
+            d.mkdir()
+            created.append(d)
+        if not p.is_dir():
+            raise OutputError(f"{p}: output path exists and is not a folder")
+        probe = p / f".flightwind_write_test_{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        _remove_created(created)
+        raise OutputError(f"{p}: cannot write the output folder ({exc.strerror or exc})") from None
+    return p, created
+
+
+def _writing(what: Path):
+    """Context: an OSError while writing the outputs becomes an :class:`OutputError`."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def ctx():
+        try:
+            yield
+        except OSError as exc:
+            raise OutputError(f"{what}: cannot write the outputs ({exc.strerror or exc}: "
+                              f"{getattr(exc, 'filename', '') or ''})") from None
+    return ctx()
 
 
 def _jsonable(obj):
@@ -57,7 +119,12 @@ def _expected_missing(bag: BagData) -> list[str]:
 def analyze_loaded(bag: BagData, out_dir: str | Path, title: str | None = None) -> dict:
     """Analyze an already loaded bag (see :func:`analyze_bag`)."""
     t_start = time.monotonic()
-    out_dir = Path(out_dir)
+    out_dir, _ = prepare_output_dir(out_dir)
+    with _writing(out_dir):
+        return _analyze_loaded(bag, out_dir, title, t_start)
+
+
+def _analyze_loaded(bag: BagData, out_dir: Path, title: str | None, t_start: float) -> dict:
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     warnings = list(bag.warnings) + _expected_missing(bag)
@@ -132,9 +199,15 @@ def analyze_loaded(bag: BagData, out_dir: str | Path, title: str | None = None) 
 def analyze_bag(bag_path: str | Path, out_dir: str | Path, progress: bool = True) -> dict:
     """Analyze ``bag_path``; write ``metrics.json``, figures and ``report.html`` to ``out_dir``; return the metrics.
 
-    Raises :class:`BagError` if the path is not a readable bag.
+    Raises :class:`BagError` if the path is not a readable bag, :class:`OutputError` if ``out_dir`` cannot
+    be written (checked before the bag is read).
     """
-    bag = load_bag(bag_path, progress=progress)
+    _, created = prepare_output_dir(out_dir)
+    try:
+        bag = load_bag(bag_path, progress=progress)
+    except BagError:
+        _remove_created(created)
+        raise
     res = analyze_loaded(bag, out_dir)
     res.pop("_series", None)
     return res
@@ -158,11 +231,19 @@ def _numeric_leaves(d, prefix=""):
 def compare_bags(bag_paths: Sequence[str | Path], out_dir: str | Path, progress: bool = True) -> dict:
     """Analyze every bag (into ``out_dir/<i>_<name>/``), then tabulate their metrics side by side with
     differences to the first bag, overlay their signals, and write ``compare.json`` and ``compare.html``."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir, created = prepare_output_dir(out_dir)
+    try:
+        bags = [load_bag(p, progress=progress) for p in bag_paths]
+    except BagError:
+        _remove_created(created)
+        raise
+    with _writing(out_dir):
+        return _compare_loaded(bag_paths, bags, out_dir)
+
+
+def _compare_loaded(bag_paths, bags, out_dir: Path) -> dict:
     runs = []
-    for i, p in enumerate(bag_paths):
-        bag = load_bag(p, progress=progress)
+    for i, (p, bag) in enumerate(zip(bag_paths, bags)):
         label = f"{i + 1}: {Path(p).name}"
         res = analyze_loaded(bag, out_dir / f"{i + 1}_{Path(p).name}")
         runs.append((label, res))
@@ -230,9 +311,22 @@ def export_bag(bag_path: str | Path, out_dir: str | Path, fmt: str = "csv",
     bag origin), ``log_time_ns`` and the flat message fields. Returns ``{topic: file}``."""
     if fmt not in ("csv", "parquet"):
         raise ValueError(f"format {fmt!r}: expected csv or parquet")
-    bag = load_bag(bag_path, topics=topics, progress=progress)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if topics:
+        available = bag_topics(bag_path)
+        missing = [t for t in topics if t not in available]
+        if missing:
+            raise TopicError(bag_path, missing, available)
+    out_dir, created = prepare_output_dir(out_dir)
+    try:
+        bag = load_bag(bag_path, topics=topics, progress=progress)
+    except BagError:
+        _remove_created(created)
+        raise
+    with _writing(out_dir):
+        return _export_loaded(bag, out_dir, fmt, topics)
+
+
+def _export_loaded(bag: BagData, out_dir: Path, fmt: str, topics) -> dict:
     t0 = bag.t0_s
     files = {}
     for name, s in sorted(bag.topics.items()):

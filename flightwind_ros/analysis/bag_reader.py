@@ -422,6 +422,30 @@ def open_messages(path: str | Path, topics: Iterable[str] | None = None) -> dict
             "truncated": truncated, "warnings": warnings}
 
 
+def bag_topics(path: str | Path) -> dict[str, str]:
+    """``{topic: message type}`` of every topic in a bag (from the metadata when intact, else by reading
+    the records without decoding them). Raises :class:`BagError` when the path is not a bag."""
+    p = Path(path)
+    if p.is_dir() and (p / "metadata.yaml").is_file():
+        try:
+            from rosbags.highlevel import AnyReader
+
+            with AnyReader([p]) as reader:
+                return {c.topic: c.msgtype for c in reader.connections}
+        except Exception:  # damaged metadata: fall back to the record stream below
+            pass
+    out: dict[str, str] = {}
+    try:
+        for topic, msgtype, *_ in open_messages(p)["messages"]:
+            out.setdefault(topic, msgtype)
+    except BagError:
+        raise
+    except Exception as exc:
+        if not out:
+            raise BagError(f"{p}: could not read messages ({type(exc).__name__}: {exc})") from None
+    return out
+
+
 def load_bag(path: str | Path, topics: Iterable[str] | None = None, progress: bool = True) -> BagData:
     """Load a bag (rosbag2 folder, or a single ``.mcap`` file) into :class:`BagData`.
 

@@ -1,6 +1,7 @@
 """``flightwind analyze | compare | export | replay``: bag analysis commands.
 
-A path that is not a readable bag gives one line on stderr and exit code 2 (never a traceback).
+A path that is not a readable bag, an output folder that cannot be written and topics that are not
+in the bag give one line on stderr and exit code 2 (never a traceback).
 """
 from __future__ import annotations
 
@@ -43,13 +44,13 @@ def _summary_text(r: dict) -> str:
 def _analyze(args) -> int:
     from flightwind_ros.cli import emit
 
-    from .analyze import analyze_bag
+    from .analyze import OutputError, analyze_bag
     from .bag_reader import BagError
 
     out = args.out or str(Path("analysis") / Path(args.bag).resolve().name)
     try:
         r = analyze_bag(args.bag, out)
-    except BagError as exc:
+    except (BagError, OutputError) as exc:
         return _bag_error(exc)
     emit(args, r, _summary_text)
     return 0
@@ -58,7 +59,7 @@ def _analyze(args) -> int:
 def _compare(args) -> int:
     from flightwind_ros.cli import emit
 
-    from .analyze import compare_bags
+    from .analyze import OutputError, compare_bags
     from .bag_reader import BagError
 
     if len(args.bags) < 2:
@@ -66,7 +67,7 @@ def _compare(args) -> int:
         return 2
     try:
         r = compare_bags(args.bags, args.out)
-    except BagError as exc:
+    except (BagError, OutputError) as exc:
         return _bag_error(exc)
 
     def text(res):
@@ -85,13 +86,13 @@ def _compare(args) -> int:
 def _export(args) -> int:
     from flightwind_ros.cli import emit
 
-    from .analyze import export_bag
+    from .analyze import OutputError, TopicError, export_bag
     from .bag_reader import BagError
 
     out = args.out or str(Path("export") / Path(args.bag).resolve().name)
     try:
         r = export_bag(args.bag, out, args.format, args.topics)
-    except BagError as exc:
+    except (BagError, OutputError, TopicError) as exc:
         return _bag_error(exc)
     emit(args, r, lambda res: "\n".join([f"{t}: {f}" for t, f in res["files"].items()]
                                         + [f"not in the bag: {t}" for t in res["missing_topics"]]))

@@ -44,6 +44,7 @@ PQVI = ("v_rms_pu", "v_grid_pu", "v_source_pu", "p_grid_w", "q_grid_var", "p_sta
 VOLTAGE_LABELS = {"v_grid_pu": "terminal voltage (instantaneous)",
                   "v_source_pu": "imposed grid-side voltage (instantaneous)",
                   "v_rms_pu": "0.1 s RMS voltage (lags the dip)"}
+VOLTAGE_SHORT = {"v_grid_pu": "terminal", "v_source_pu": "imposed", "v_rms_pu": "0.1 s RMS"}
 HARMONIC_CYCLES = 10   # IEC 61000-4-7 window: 10 cycles at 50 Hz
 
 
@@ -121,8 +122,11 @@ def grid_code(run_info: dict | None) -> dict:
         flat["lvrt.response_time_s"] = gb.response_time_s
         rt_src = "GB/T 19963-2011 (75 ms)"
     s = LVRTSettings.from_flat(flat)
+    # the run's own law is the controller's reference: tracked within a band (the core's settling time);
+    # GB/T's is a minimum: only the rise to 90 % of it is judged
     return {"settings": s, "curve": tuple(zip(s.curve_time_s, s.curve_voltage_pu)), "name": curve_src,
             "response_limit_s": s.response_time_s, "law": grid_metrics.law_description(s),
+            "settling": bool(has_curve or has_law or "lvrt.response_time_s" in found),
             "sources": {"curve": curve_src, "response_time": rt_src, "law": law_src}}
 
 
@@ -209,7 +213,8 @@ def metrics(sig: dict, run_info: dict | None = None) -> dict:
             if "i_q_pu" in sig:
                 rc = grid_metrics.reactive_current_response(
                     t[seg], np.asarray(sig[vs["law"]], float)[seg], np.asarray(sig["i_q_pu"], float)[seg],
-                    d, s, v_curve_pu=v_curve[seg], tripped=None if tripped is None else tripped[seg])
+                    d, s, v_curve_pu=v_curve[seg], tripped=None if tripped is None else tripped[seg],
+                    settling=code["settling"])
                 dm["reactive_current"] = rc
                 judged.append(rc)
             m["dips"].append(dm)
@@ -251,7 +256,7 @@ def _electrical(sig: dict) -> dict:
 # --------------------------------------------------------------------------- harmonics
 def estimate_fundamental_hz(t_s, x) -> float:
     """Fundamental frequency of a sampled sinusoid-like waveform: zero-padded Hann FFT peak, refined by a
-    least-squares sine fit (``scipy.optimize.curve_fit``)."""
+    least-squares fit of a sine plus offset (``scipy.optimize.curve_fit``; works on a single cycle)."""
     from scipy.optimize import curve_fit
 
     tu, xu, dt = spectra.uniform(t_s, x)
@@ -264,13 +269,13 @@ def estimate_fundamental_hz(t_s, x) -> float:
     a0 = float(np.std(xu) * math.sqrt(2))
     tt = tu - tu[0]
 
-    def model(tq, a, fr, ph):
-        return a * np.sin(2 * math.pi * fr * tq + ph)
+    def model(tq, a, fr, ph, c):
+        return a * np.sin(2 * math.pi * fr * tq + ph) + c
 
     best = None
     for ph0 in (0.0, math.pi / 2, math.pi, 3 * math.pi / 2):
         try:
-            p, _ = curve_fit(model, tt, xu, p0=(a0, f0, ph0), maxfev=2000)
+            p, _ = curve_fit(model, tt, xu, p0=(a0, f0, ph0, 0.0), maxfev=4000)
         except RuntimeError:
             continue
         r = float(np.sum((model(tt, *p) - xu) ** 2))
@@ -291,8 +296,8 @@ def harmonics(sig: dict, run_info: dict | None = None) -> dict:
         return {}
     f_stator = float(np.nanmedian(sig["frequency_hz"])) if "frequency_hz" in sig else 50.0
     f_rotor = find_key(run_info or {}, ("rotor_frequency_hz",))
-    aliases = {w: [c for c in WAVEFORM_COLUMNS if c in sig and c != w and np.array_equal(sig[c], sig[w], equal_nan=True)]
-               for w in waves}
+    aliases = {w: [c for c in WAVEFORM_COLUMNS
+                   if c in sig and c != w and np.array_equal(sig[c], sig[w], equal_nan=True)] for w in waves}
     out: dict = {}
     for w in waves:
         x = np.asarray(sig[w], float)
@@ -331,7 +336,7 @@ def criteria(m: dict) -> list[dict]:
     lv = m.get("lvrt")
     if lv is None or not m.get("dips"):
         return rows
-    basis = f"{lv['grid_code']} LVRT curve"
+    basis = lv["grid_code"] if "curve" in lv["grid_code"] else f"{lv['grid_code']} LVRT curve"
     if lv.get("curve_compliant") is None:
         rows.append(criterion("LVRT ride-through", float("nan"), float("nan"), None,
                               "no trip signal recorded: ride-through not verifiable", "", basis))
@@ -350,16 +355,19 @@ def criteria(m: dict) -> list[dict]:
             continue
         rt, lim = rc["response_s"], rc["limit_s"]
         ok = bool(rc["response_ok"])
+        what = ("rise to 90 % and settling within ±0.1 pu" if rc["settling_judged"]
+                else "rise to 90 % (and staying above)")
         rows.append(criterion(f"dip {i + 1}: reactive current response", 1e3 * rt if math.isfinite(rt) else rt,
                               1e3 * lim, ok,
-                              "reactive current reached 90 % of the law and settled within 0.1 pu in time" if ok
+                              f"reactive current: {what} of the law in time" if ok
                               else "reactive current too slow or too small: raise the q-axis current-loop bandwidth",
-                              "ms", f"{lv['law']}: rise to 90 % and settling within ±0.1 pu "
-                                    f"(one-cycle means) within {1e3 * lim:.0f} ms ({lv['sources']['response_time']})"))
+                              "ms", f"{lv['law']}: {what}, one-cycle means, within {1e3 * lim:.0f} ms "
+                                    f"({lv['sources']['response_time']})"))
         ok2 = bool(rc["level_ok"])
         rows.append(criterion(f"dip {i + 1}: reactive current level", rc["iq_mean_pu"], 0.9 * rc["law_mean_pu"], ok2,
                               "enough capacitive current injected" if ok2 else "reactive current below the requirement",
-                              "pu", f"mean Iq after the rise >= 90 % of the mean law ({lv['law']}, {lv['sources']['law']})"))
+                              "pu", f"mean Iq after the rise >= 90 % of the mean law "
+                                    f"({lv['law']}, {lv['sources']['law']})"))
     return rows
 
 
@@ -376,7 +384,8 @@ def html(m: dict) -> str:
                 rows.append(("warning", vs["warning"]))
         rows.append(("sample instants", m.get("sample_time", "")))
         if lv:
-            rows += [("LVRT curve", f"{lv['sources']['curve']}: " + ", ".join(f"({a:g} s, {b:g} pu)" for a, b in lv["curve"])),
+            pts = ", ".join(f"({a:g} s, {b:g} pu)" for a, b in lv["curve"])
+            rows += [("LVRT curve", f"{lv['sources']['curve']}: {pts}"),
                      ("response time", f"{1e3 * lv['response_limit_s']:g} ms, {lv['sources']['response_time']}"),
                      ("reactive-current law", f"{lv['law']}, {lv['sources']['law']}")]
         parts.append("<h3>Signals and grid code used</h3>" + table(rows, ["item", "used"]))
@@ -388,7 +397,8 @@ def html(m: dict) -> str:
                          e.get("max_order"), 100 * e["thd"] if "thd" in e and e.get("max_order", 0) >= 2 else None,
                          e.get("error", e.get("note", ""))))
         parts.append("<h3>Harmonics of the current waveforms</h3>"
-                     + table(rows, ["signal", "current", "f1 [Hz]", "f1 from", "cycles", "max order", "THD [%]", "note"]))
+                     + table(rows, ["signal", "current", "f1 [Hz]", "f1 from", "cycles", "max order", "THD [%]",
+                                    "note"]))
     return "\n".join(parts)
 
 
@@ -417,13 +427,14 @@ def _dip_figures(sig: dict, m: dict, out_dir: Path) -> list[tuple[str, Path]]:
     settings = grid_code_settings(lv)
 
     def panels(sel):
-        vl = [((t[sel], sig[vs["dip_detection"]][sel]), f"{vs['dip_detection']} ({VOLTAGE_LABELS[vs['dip_detection']]})")]
-        if vs["curve"] != vs["dip_detection"]:
-            vl.append(((t[sel], sig[vs["curve"]][sel]), f"{vs['curve']} ({VOLTAGE_LABELS[vs['curve']]})"))
-        if "v_rms_pu" in sig and "v_rms_pu" not in (vs["dip_detection"], vs["curve"]):
-            vl.append(((t[sel], sig["v_rms_pu"][sel]), "v_rms_pu (0.1 s RMS)", {"lw": 0.8, "alpha": 0.7}))
-        vl.append(((t[sel], tl["v_required_pu"][sel]), f"LVRT curve ({lv['grid_code']})", {"color": "C3", "ls": "--"}))
-        ps = [{"ylabel": "voltage [pu]", "lines": vl}]
+        det = vs["dip_detection"]
+        vl = [((t[sel], sig[det][sel]), f"{VOLTAGE_SHORT[det]} ({det})")]
+        if vs["curve"] != det:
+            vl.append(((t[sel], sig[vs["curve"]][sel]), f"{VOLTAGE_SHORT[vs['curve']]} ({vs['curve']})"))
+        if "v_rms_pu" in sig and "v_rms_pu" not in (det, vs["curve"]):
+            vl.append(((t[sel], sig["v_rms_pu"][sel]), "0.1 s RMS (v_rms_pu)", {"lw": 0.8, "alpha": 0.7}))
+        vl.append(((t[sel], tl["v_required_pu"][sel]), "LVRT curve", {"color": "C3", "ls": "--"}))
+        ps = [{"ylabel": "voltage [pu]", "lines": vl, "legend_ncols": 2}]
         pq = []
         if "p_grid_w" in sig:
             pq.append(((t[sel], sig["p_grid_w"][sel] / 1e6), "P [MW]"))
@@ -437,14 +448,14 @@ def _dip_figures(sig: dict, m: dict, out_dir: Path) -> list[tuple[str, Path]]:
             req = np.full(t.size, np.nan)
             for d in m["_dips"]:
                 req[d.i_start:d.i_end] = law[d.i_start:d.i_end]
-            cur.append(((t[sel], req[sel]), f"Iq law ({lv['law']})", {"color": "k", "ls": ":"}))
+            cur.append(((t[sel], req[sel]), "Iq law", {"color": "k", "ls": ":"}))
         if cur:
             ps.append({"ylabel": "current [pu]", "lines": cur})
         return ps
 
     allsel = np.ones(t.size, bool)
-    out.append(("Grid: voltage, power and current", plots.save(plots.time_panels("Grid interface", None, panels(allsel)),
-                                                             out_dir / "grid_overview.png")))
+    out.append(("Grid: voltage, power and current",
+                plots.save(plots.time_panels("Grid interface", None, panels(allsel)), out_dir / "grid_overview.png")))
     for i, d in enumerate(m.get("_dips", [])):
         sel = (t >= d.t_start - 0.2) & (t <= d.t_end + 0.5)
         out.append((f"Dip {i + 1}: {d.v_residual:.2f} pu ({vs['dip_detection']}) from {d.t_start:.3f} s "

@@ -142,7 +142,8 @@ def law_pu(t_s, v_law_pu, s: LVRTSettings, window_s: float = MEASURE_WINDOW_S) -
 
 
 def reactive_current_response(t_s, v_law_pu, iq_pu, dip: Dip, settings: LVRTSettings | None = None,
-                              v_curve_pu=None, tripped=None, window_s: float = MEASURE_WINDOW_S) -> dict:
+                              v_curve_pu=None, tripped=None, window_s: float = MEASURE_WINDOW_S,
+                              settling: bool = True) -> dict:
     """Judge one dip with the core's :func:`~flightwind_ros.turbine.lvrt.judge_ride_through`.
 
     ``t_s`` are the instants the samples describe; ``v_law_pu`` the terminal voltage (the law's input),
@@ -153,9 +154,12 @@ def reactive_current_response(t_s, v_law_pu, iq_pu, dip: Dip, settings: LVRTSett
 
     Returns the core's keys (``curve_compliant``, ``above_curve``, ``min_margin_pu``,
     ``rise_time_s``, ``response_time_s`` = settling time, ``response_ok``) plus ``limit_s``,
+    ``settling_judged``, ``response_s`` (the figure judged against the limit: the later of rise and
+    settling, or the rise alone with ``settling=False``: for a law that is a minimum requirement such
+    as GB/T 19963's, delivering more than it is not a fault, only the controller's own reference is
+    tracked within a band), ``response_ok`` accordingly,
     ``law_mean_pu``/``iq_mean_pu`` (one-cycle means from the rise until the dip end; the whole dip if
-    I_q never rises), ``level_ok`` (mean >= 90 % of the mean law), ``response_s`` (the later of rise
-    and settling: the figure judged against the limit) and ``compliant``.
+    I_q never rises), ``level_ok`` (mean >= 90 % of the mean law) and ``compliant``.
     """
     s = settings or gb_t_19963_settings()
     t = np.asarray(t_s, float)
@@ -177,13 +181,14 @@ def reactive_current_response(t_s, v_law_pu, iq_pu, dip: Dip, settings: LVRTSett
     iq_mean = float(np.mean(iq_m[after])) if after.any() else float("nan")
     out = dict(j)
     out.pop("required_response_time_s", None)
-    resp = max(j["rise_time_s"], j["response_time_s"])
+    resp = max(j["rise_time_s"], j["response_time_s"]) if settling else j["rise_time_s"]
+    out["response_ok"] = bool(resp <= s.response_time_s)
     level_ok = bool(law_mean <= 0 or iq_mean >= 0.9 * law_mean)
-    out.update({"limit_s": s.response_time_s, "response_s": resp, "law_mean_pu": law_mean,
+    out.update({"limit_s": s.response_time_s, "response_s": resp, "settling_judged": settling, "law_mean_pu": law_mean,
                 "iq_required_pu": law_mean, "iq_mean_pu": iq_mean,
                 "iq_max_pu": float(np.max(iq[during])) if during.any() else float("nan"),
                 "level_ok": level_ok, "trip_recorded": tripped is not None,
-                "compliant": bool(j["response_ok"] and level_ok)})
+                "compliant": bool(out["response_ok"] and level_ok)})
     return out
 
 

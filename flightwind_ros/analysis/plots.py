@@ -39,7 +39,8 @@ def save(fig, path: str | Path) -> Path:
 
 
 def time_panels(title: str, t_s, panels: Sequence[dict], xlabel: str = "time [s]"):
-    """Stacked time plots. ``panels``: ``{'ylabel', 'lines': [(y, label, style-kwargs), ...], 'hlines': [...]}``.
+    """Stacked time plots. ``panels``: ``{'ylabel', 'lines': [(y, label, style-kwargs), ...], 'hlines': [...],
+    'legend': bool, 'legend_ncols': int}``.
 
     ``t_s`` is a single array or, per line, a tuple ``(t, y)`` in place of ``y``.
     """
@@ -56,7 +57,7 @@ def time_panels(title: str, t_s, panels: Sequence[dict], xlabel: str = "time [s]
             ax.axhline(h[0], color=h[2] if len(h) > 2 else "k", ls="--", lw=0.8, label=h[1])
         ax.set_ylabel(p["ylabel"])
         if p.get("legend", True):
-            ax.legend(loc="best", ncols=min(4, max(1, len(p["lines"]))))
+            ax.legend(loc="best", ncols=p.get("legend_ncols", min(4, max(1, len(p["lines"])))))
     axes[-1].set_xlabel(xlabel)
     axes[0].set_title(title)
     return fig

@@ -120,6 +120,17 @@ def highpass_deg(t, angle_deg, highpass_hz: float = OSCILLATION_HIGHPASS_HZ) -> 
     return y if uniform else np.interp(t, tg, y)
 
 
+def _filter_interior(t, highpass_hz: float) -> np.ndarray:
+    """Samples more than one corner period 1/f_c from both ends of the record (all samples if the record is
+    shorter than 4/f_c): at the very edges the zero-phase filter cannot tell a command from an oscillation
+    (an oscillation cut by the record's end rings through the edge padding by up to ~30 % of its amplitude)."""
+    t = np.asarray(t, float)
+    edge = 1.0 / highpass_hz
+    if len(t) == 0 or t[-1] - t[0] < 4 * edge:
+        return np.ones(len(t), bool)
+    return (t >= t[0] + edge - 1e-12) & (t <= t[-1] - edge + 1e-12)
+
+
 def attitude_oscillation_deg(t, q, t_start_s: float = 0.0, highpass_hz: float = OSCILLATION_HIGHPASS_HZ) -> dict:
     """Oscillation of roll and pitch about their commanded (slowly varying) values, deg, from ``t_start_s``.
 
@@ -128,10 +139,12 @@ def attitude_oscillation_deg(t, q, t_start_s: float = 0.0, highpass_hz: float = 
     or below the position loop's bandwidth and are removed; what the attitude loop does on its own (ringing,
     limit cycles, gust response near its crossover) is kept. The high-pass is used instead of "angle minus
     commanded angle" because the metric must be computable from a recorded bag too, and the bags carry the
-    attitude but not the attitude command. The absolute excursion (half peak-to-peak of the angle itself,
-    bank included) is :func:`attitude_excursion_deg`.
+    attitude but not the attitude command. The price: a command that changes faster than the corner leaks
+    through — a lean that builds up with the position loop's 0.35 s time constant shows ~10 % of its size
+    (test_quad_metrics). The first and last corner period of the record are left out (:func:`_filter_interior`).
+    The absolute excursion (half peak-to-peak of the angle itself, bank included) is :func:`attitude_excursion_deg`.
     """
-    m = _window(t, t_start_s)
+    m = _window(t, t_start_s) & _filter_interior(t, highpass_hz)
     if not np.any(m):
         return {"roll": float("nan"), "pitch": float("nan")}
     e = euler_deg(np.asarray(q, float))
@@ -213,7 +226,8 @@ def disturbance_verdict(t, z_m, z_ref_m, q, t_onset_s: float, z_limit_m: float =
     ez = float(np.max(np.abs(np.asarray(z_m, float)[m] - np.asarray(z_ref_m, float)[m])))
     e_all = euler_deg(np.asarray(q, float))
     e = e_all[m]
-    roll_osc = float(0.5 * np.ptp(highpass_deg(t, e_all[:, 0], highpass_hz)[m]))
+    mi = m & _filter_interior(t, highpass_hz)
+    roll_osc = float(0.5 * np.ptp(highpass_deg(t, e_all[:, 0], highpass_hz)[mi])) if np.any(mi) else float("nan")
     if not math.isfinite(roll_osc):
         roll_osc = float("nan")
     roll_max = float(np.max(np.abs(e[:, 0])))

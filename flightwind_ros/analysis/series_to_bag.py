@@ -315,10 +315,20 @@ def quad_log_to_series(d: Mapping) -> dict:
             "battery_frac": np.asarray(d["battery_soc"], float), "wind_m_s": col("wind_x_m_s", "wind_y_m_s", "wind_z_m_s")}
 
 
+#: /grid/measurements names of the averaged model (the grid_interface node's, TOPICS.md), besides
+#: ``torque_em_nm`` and ``p_elec_w``
+GRID_NAMES = ("v_grid_pu", "v_rms_pu", "p_grid_w", "q_grid_var", "p_stator_w", "q_stator_var", "i_rotor_pu",
+              "i_q_pu", "v_dc_v", "crowbar_on", "chopper_on", "lvrt_active", "tripped", "frequency_hz",
+              "v_source_pu", "i_converter_pu")
+
+
 def turbine_series_to_series(s: Mapping) -> tuple[dict, dict]:
     """The turbine batch runner's channels (``turbine.sim.CHANNELS`` + grid channels) as
-    (:func:`turbine_messages` keys, :func:`grid_messages` names). Electrical power goes to
-    /grid/measurements ``p_grid_w`` (the runner's ``power_elec_w`` when it has no grid model)."""
+    (:func:`turbine_messages` keys, :func:`grid_messages` names). /grid/measurements carries what the
+    grid_interface node publishes: ``torque_em_nm``, ``p_elec_w`` and the averaged model's
+    :data:`GRID_NAMES` the runner recorded; ``p_grid_w`` is the runner's ``power_elec_w`` when it has no
+    grid model. Stamps are the runner's step times: like the node, the stamp of the step's start
+    with the state at its end."""
     w = {"wind_m_s": s["wind_m_s"], "rotor_speed_rad_s": s["rotor_speed_rad_s"], "gen_speed_rad_s": s["gen_speed_rad_s"],
          "aero_torque_nm": s["aero_torque_nm"], "gen_torque_nm": s["gen_torque_nm"], "pitch_rad": s["pitch_rad"],
          "thrust_n": s["thrust_n"], "tower_moment_nm": s["tower_base_moment_nm"]}
@@ -326,9 +336,10 @@ def turbine_series_to_series(s: Mapping) -> tuple[dict, dict]:
         w["pitch_cmd_rad"] = s["pitch_command_rad"]
     if "torque_command_nm" in s:
         w["gen_torque_cmd_nm"] = s["torque_command_nm"]
-    g = {k: s[k] for k in ("v_grid_pu", "v_rms_pu", "q_grid_var", "i_rotor_pu", "i_q_pu", "v_dc_v",
-                           "crowbar_on", "lvrt_active", "tripped") if k in s}
-    g["p_grid_w"] = s["p_grid_w"] if "p_grid_w" in s else s["power_elec_w"]
+    g = {"torque_em_nm": s["gen_torque_nm"], "p_elec_w": s["power_elec_w"]}
+    g.update({k: s[k] for k in GRID_NAMES if k in s})
+    if "p_grid_w" not in g:
+        g["p_grid_w"] = s["power_elec_w"]
     return w, g
 
 

@@ -138,13 +138,18 @@ def metrics(sig: dict, params: dict) -> dict:
             m["weibull"] = {"k": k, "c_m_s": c, "samples": int(np.isfinite(v).sum()),
                             "note": "fit of this run's hub-height wind; a site fit needs a year of data"}
         except ValueError as exc:
-            m["weibull"] = {"error": str(exc)}
+            # a steady (or too short) wind has no distribution: not applicable, not an analysis error
+            why = "steady wind" if "steady wind" in str(exc) else "too few wind samples"
+            m["weibull"] = {"status": f"not applicable ({why})", "reason": str(exc),
+                            "samples": int(np.isfinite(v).sum())}
         if "power_w" in sig:
             tp, p = sig["power_w"]
             pc = wind_stats.binned_power_curve(hold(t, v, tp), p)
             m["power_curve_bins"] = {"v_m_s": pc["v"], "p_w": pc["p"], "n": pc["n"]}
             aep = {}
-            if "k" in m.get("weibull", {}):
+            if "k" not in m["weibull"]:
+                m["weibull"]["aep"] = "no AEP at the run's own distribution: IEC 61400-1 class sites only"
+            else:
                 aep["run_weibull"] = wind_stats.aep_from_power_curve(pc["v"], pc["p"], m["weibull"]["k"],
                                                                      m["weibull"]["c_m_s"])
             aep.update({f"iec_class_{k}": v for k, v in wind_stats.aep_iec_classes(pc["v"], pc["p"]).items()})

@@ -71,58 +71,104 @@ def _wait_for_matching(nodes, executor, timeout_s: float = 60.0) -> None:
         executor.spin_once(timeout_sec=0.01)
 
 
-class DeliveryLedger:
-    """Counts messages published and callbacks run, to know when an instant is complete.
+class Dispatcher:
+    """Delivers every message published in the composed process, in a fixed order, without wait sets.
 
-    Intra-process DDS delivery is not synchronous with the executor's wait set (measured:
-    a message published in a callback was sometimes not yet visible to a zero-timeout wait,
-    so the instant ended early and its consumers ran one instant late). Every publisher
-    and subscription of the composed nodes is instrumented: the instant is complete when
-    every message published so far has been delivered to every subscription of its topic.
+    Each publisher of the composed nodes is wrapped: a publish still goes through DDS (the
+    subscriptions, QoS, the recorder's raw bytes are the real ones), and also marks every
+    subscription of its topic as owing one message. :meth:`deliver` then takes the owed
+    messages straight from the subscriptions (``take_message``) and runs their callbacks,
+    always serving the owing subscription that comes first in a fixed order (node order, then
+    creation order), until none owes anything: the instant is complete.
+
+    This replaces the single-threaded executor's loop, which rebuilt a wait set of every entity
+    (about 70) for each wait and spent most of the lockstep run doing so (profiled: 40 % of the
+    time in ``_wait_for_ready_callbacks``). Intra-process DDS delivery is not synchronous with
+    ``publish`` (measured: a message published in a callback was sometimes not yet takeable), so
+    a take that finds nothing waits for that very subscription, and the order of callbacks
+    never depends on delivery timing: two runs give identical data.
     """
 
-    def __init__(self, nodes):
-        from collections import Counter
+    def __init__(self, nodes, wait_timeout_s: float = 10.0):
+        import heapq
+        from collections import defaultdict
 
-        self.n_subs = Counter()
-        self.published = 0
-        self.expected = 0
-        self.delivered = 0
+        from rclpy.subscription import Subscription
+
+        self._heappush, self._heappop = heapq.heappush, heapq.heappop
+        self.subs = []
+        by_topic = defaultdict(list)
         for n in nodes:
             for sub in n.subscriptions:
-                self.n_subs[sub.topic_name] += 1
+                by_topic[sub.topic_name].append(len(self.subs))
+                with_info = sub._callback_type is not Subscription.CallbackType.MessageOnly
+                self.subs.append((sub.handle, sub.msg_type, sub.raw, sub.callback, with_info, sub.topic_name))
+        self.owed = [0] * len(self.subs)
+        self.heap: list[int] = []
+        self.delivered = 0
+        self.empty_takes = 0
+        self.wait_timeout_s = wait_timeout_s
         for n in nodes:
             for pub in n.publishers:
-                self._wrap_publisher(pub)
-            for sub in n.subscriptions:
-                self._wrap_subscription(sub)
+                self._wrap(pub, tuple(by_topic.get(pub.topic_name, ())))
 
-    def _wrap_publisher(self, pub) -> None:
+    def _wrap(self, pub, fan_out: tuple) -> None:
         inner = pub.publish
-        fan_out = self.n_subs[pub.topic_name]
+        owed, heap, push = self.owed, self.heap, self._heappush
 
-        def publish(msg, _inner=inner, _k=fan_out):
+        def publish(msg, _inner=inner, _fan=fan_out):
             _inner(msg)
-            self.expected += _k
+            for i in _fan:
+                if not owed[i]:
+                    push(heap, i)
+                owed[i] += 1
         pub.publish = publish
-
-    def _wrap_subscription(self, sub) -> None:
-        inner = sub.callback
-
-        def callback(*a, _inner=inner):
-            self.delivered += 1
-            return _inner(*a)
-        sub.callback = callback
 
     @property
     def in_flight(self) -> int:
-        return self.expected - self.delivered
+        return sum(self.owed)
+
+    def deliver(self, t_ns: int) -> None:
+        """Run callbacks until every message published so far has reached every subscription of its topic."""
+        owed, heap, pop, subs = self.owed, self.heap, self._heappop, self.subs
+        while heap:
+            i = heap[0]
+            handle, msg_type, raw, callback, with_info, topic = subs[i]
+            got = handle.take_message(msg_type, raw)
+            if got is None:
+                got = self._wait_take(i, t_ns)
+            owed[i] -= 1
+            if not owed[i]:
+                pop(heap)
+            self.delivered += 1
+            if with_info:
+                callback(*got)
+            else:
+                callback(got[0])
+
+    def _wait_take(self, i: int, t_ns: int):
+        from flightwind_ros.core.errors import SimulationError
+
+        handle, msg_type, raw, _, _, topic = self.subs[i]
+        deadline = time.monotonic() + self.wait_timeout_s
+        spins = 0
+        while True:
+            self.empty_takes += 1
+            spins += 1
+            if spins > 50:
+                time.sleep(20e-6)
+            got = handle.take_message(msg_type, raw)
+            if got is not None:
+                return got
+            if time.monotonic() > deadline:
+                raise SimulationError(f"a message on {topic} published at t = {t_ns * 1e-9:.6f} s was never "
+                                      f"delivered within {self.wait_timeout_s} s ({self.in_flight} in flight)")
 
 
 def run_plan(plan_file: str) -> int:
     """Run a lockstep plan (JSON: nodes with module/class/params file, duration); return an exit code."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor, TimeoutException
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.time import Time
     from rosgraph_msgs.msg import Clock
@@ -172,52 +218,34 @@ def run_plan(plan_file: str) -> int:
         clock_pub = clock_node.create_publisher(Clock, "/clock", 10)
         executor.add_node(clock_node)
         _wait_for_matching(nodes + [clock_node], executor)
-        ledger = DeliveryLedger(nodes + [clock_node])
+        bus = Dispatcher(nodes + [clock_node])
         for n in nodes:
             n._begin()
-
-        def drain() -> int:
-            n_done = 0
-            deadline = None
-            while True:
-                wait = 0.0 if ledger.in_flight <= 0 else 0.05
-                try:
-                    handler_, _, _ = executor.wait_for_ready_callbacks(timeout_sec=wait)
-                except TimeoutException:
-                    if ledger.in_flight <= 0:
-                        return n_done
-                    deadline = deadline or time.monotonic() + 10.0
-                    if time.monotonic() > deadline:
-                        raise SimulationError(f"{ledger.in_flight} message(s) published at t = {t_ns * 1e-9:.6f} s "
-                                              f"were never delivered (a best-effort queue overflowed?)")
-                    continue
-                handler_()
-                exc = handler_.exception()
-                if exc is not None:
-                    raise exc
-                n_done += 1
-
-        drain()
+        bus.deliver(0)   # what the nodes published on starting (initial states, the planned path)
+        timers = [t for n in nodes for t in n.timers_]
+        nxt = [t.due_after_ns(0) for t in timers]
+        clocks = [(n.get_clock(), n.get_clock().clock_type) for n in nodes]
+        msg = Clock()
         loop0 = time.monotonic()
         steps = 0
         next_report = time.monotonic() + 2.0
-        while not stop["flag"]:
-            deadlines = [t.next_deadline_ns() for n in nodes for t in n.timers_]
-            if not deadlines:
-                break
-            t_next = min(deadlines)
+        while not stop["flag"] and timers:
+            t_next = min(nxt)
             if t_next > t_end_ns:
                 break
             t_ns = t_next
-            msg = Clock()
+            for c, ct in clocks:
+                c.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ct))
             msg.clock.sec, msg.clock.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
-            for n in nodes:
-                c = n.get_clock()
-                c.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=c.clock_type))
             clock_pub.publish(msg)
-            drain()
+            # the timers due now, in node order (as the executor served them), then the chains they start
+            for k, t in enumerate(timers):
+                if nxt[k] == t_ns:
+                    t._fire()
+                    nxt[k] = t.due_after_ns(t_ns)
+            bus.deliver(t_ns)
             steps += 1
-            if time.monotonic() > next_report:
+            if steps % 64 == 0 and time.monotonic() > next_report:
                 next_report = time.monotonic() + 2.0
                 wall = time.monotonic() - loop0
                 print(f"[lockstep] t = {t_ns * 1e-9:7.2f} / {t_end_ns * 1e-9:.2f} s "
@@ -230,7 +258,8 @@ def run_plan(plan_file: str) -> int:
         if plan.get("summary_file"):
             with open(plan["summary_file"], "w", encoding="utf-8") as fh:
                 json.dump({"sim_time_s": t_ns * 1e-9, "loop_wall_s": loop, "startup_wall_s": wall - loop,
-                           "instants": steps, "real_time_factor": t_ns * 1e-9 / max(loop, 1e-9)}, fh)
+                           "instants": steps, "real_time_factor": t_ns * 1e-9 / max(loop, 1e-9),
+                           "callbacks": bus.delivered, "empty_takes": bus.empty_takes}, fh)
     except SimulationError as exc:
         print(f"lockstep: simulation stopped at t = {t_ns * 1e-9:.3f} s: {exc}", file=sys.stderr, flush=True)
         rc = 3

@@ -66,6 +66,14 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+def lockstep_qos(qos) -> QoSProfile:
+    """A subscription QoS for the lockstep loop: reliable, keep last >= 1000, durability kept."""
+    if isinstance(qos, int):
+        qos = QoSProfile(depth=qos)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(1000, qos.depth),
+                      reliability=ReliabilityPolicy.RELIABLE, durability=qos.durability)
+
+
 #: logged once a node's timers run; the graph runner starts the scenario clock when every node said it
 STARTED_MARK = "flightwind node started"
 
@@ -110,7 +118,12 @@ class RateTimer:
         self.nominal_ns = 0
         self._clock = node.get_clock()
         self._t0 = self._clock.now().nanoseconds
-        self.timer = node.create_timer(self.period_ns * 1e-9, self._fire)
+        # under lockstep the event loop calls _fire() itself at the timer's deadlines (no rcl timer)
+        self.timer = None if node.externally_driven else node.create_timer(self.period_ns * 1e-9, self._fire)
+
+    def due_after_ns(self, t_ns: int) -> int:
+        """The first deadline strictly after clock time ``t_ns`` (lockstep: without reading the clock)."""
+        return self._t0 + ((t_ns - self._t0) // self.period_ns + 1) * self.period_ns
 
     def next_deadline_ns(self) -> int:
         """Clock time of the next call (lockstep advances the clock to the earliest of these)."""
@@ -178,6 +191,8 @@ class FlightwindNode(Node):
         return {(t if t.startswith("/") else f"{ns}/{t}"): v for t, v in cls.PUBLICATIONS.items()}
 
     def __init__(self, autostart: bool = True, **kwargs):
+        #: composed in the lockstep process: its loop calls the timers and delivers every message
+        self.externally_driven = not autostart
         kwargs.setdefault("namespace", self.NAMESPACE or None)
         if kwargs["namespace"] is None:
             del kwargs["namespace"]
@@ -208,6 +223,12 @@ class FlightwindNode(Node):
         from rclpy.event_handler import SubscriptionEventCallbacks
 
         kwargs.setdefault("event_callbacks", SubscriptionEventCallbacks(use_default_callbacks=False))
+        if self.externally_driven:
+            # lockstep delivers every message of an instant (its loop counts them): nothing may be dropped
+            # or overwritten by a shallow or best-effort queue before the loop takes it
+            args = list(args)
+            qos = kwargs.pop("qos_profile", None) if len(args) < 4 else args.pop(3)
+            kwargs["qos_profile"] = lockstep_qos(qos)
         return super().create_subscription(*args, **kwargs)
 
     def create_publisher(self, *args, **kwargs):

@@ -22,9 +22,9 @@ from flightwind_ros.core.params import Param, ParamSchema, subtree
 from flightwind_ros.quad.controller import CONTROLLER_SCHEMA
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
-from .msg_util import diagnostic, ns_from_stamp
+from .msg_util import diagnostic, ns_from_stamp, read_battery_voltage, read_odometry
 from .node_base import COMMAND_QOS, NEWEST_ONLY_QOS, SENSOR_SUB_QOS, FlightwindNode, percentile_summary, run_node
-from .quad_sensors import odometry_world_velocity
+from .quad_sensors import body_to_world
 from .ros_params import merge_schemas
 
 ROTORS = ["rotor_0", "rotor_1", "rotor_2", "rotor_3"]
@@ -66,10 +66,11 @@ class QuadControllerNode(FlightwindNode):
         self._cmd = JointState()
         self._cmd.name = ROTORS
         # battery and reference before the trigger: under lockstep the executor serves them first
-        self.create_subscription(BatteryState, "battery", self._on_battery, SENSOR_SUB_QOS)
+        # battery and state as raw CDR read by msg_util (no message tree per sample)
+        self.create_subscription(BatteryState, "battery", self._on_battery, SENSOR_SUB_QOS, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, SENSOR_SUB_QOS)
         # the trigger: the newest state only (a stale one is overwritten, not worked off after a stall)
-        self.create_subscription(Odometry, p["state_source"], self._on_state, NEWEST_ONLY_QOS)
+        self.create_subscription(Odometry, p["state_source"], self._on_state, NEWEST_ONLY_QOS, raw=True)
 
     def warm_up(self) -> None:
         """Two samples (position + attitude loop) on a copy of the controller: loads its kernels."""
@@ -85,8 +86,8 @@ class QuadControllerNode(FlightwindNode):
         for k in range(2 * c.n_pos):
             c.step(k * 0.004, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), ref, v)
 
-    def _on_battery(self, msg: BatteryState) -> None:
-        self.v_batt = float(msg.voltage)
+    def _on_battery(self, data: bytes) -> None:
+        self.v_batt = read_battery_voltage(data)[1]
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         import math
@@ -99,20 +100,17 @@ class QuadControllerNode(FlightwindNode):
         self.ref = self.Reference((tr.translation.x, tr.translation.y, tr.translation.z), (v.x, v.y, v.z),
                                   (a.x, a.y, a.z), yaw)
 
-    def _on_state(self, msg: Odometry) -> None:
+    def _on_state(self, data: bytes) -> None:
         if self.ref is None or self.v_batt is None:
             return   # not armed before a reference and a battery reading exist
-        t_ns = ns_from_stamp(msg.header.stamp)
+        t_ns, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz = read_odometry(data)
         if self.tracing:
             self.trace("estimate_receive", t_ns)
         if self.t_first_ns is None:
             self.t_first_ns = t_ns
             self.ctrl.reset(self.v_batt)
-        pp = msg.pose.pose
-        q = pp.orientation
-        w = msg.twist.twist.angular
-        thr = self.ctrl.step((t_ns - self.t_first_ns) * 1e-9, (pp.position.x, pp.position.y, pp.position.z),
-                             odometry_world_velocity(msg), (q.w, q.x, q.y, q.z), (w.x, w.y, w.z), self.ref,
+        thr = self.ctrl.step((t_ns - self.t_first_ns) * 1e-9, (px, py, pz),
+                             body_to_world(qw, qx, qy, qz, vx, vy, vz), (qw, qx, qy, qz), (wx, wy, wz), self.ref,
                              self.v_batt)
         cmd = self._cmd
         cmd.header.stamp = self.get_clock().now().to_msg()

@@ -24,7 +24,7 @@ from sensor_msgs.msg import BatteryState, FluidPressure, Imu, JointState, Magnet
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, subtree
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
-from .msg_util import diagnostic, stamp_from_ns
+from .msg_util import diagnostic, read_joint_effort, read_vector3_stamped, stamp_from_ns
 from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
 from .ros_params import merge_schemas
 
@@ -101,11 +101,26 @@ class QuadPlantNode(FlightwindNode):
         self._waiting = 0
         for t in self.PUBLICATIONS:
             self.publisher(t)
-        self.create_subscription(JointState, "motor_command", self._on_command, COMMAND_QOS)
-        self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
+        # raw CDR read by msg_util: no message tree per command / wind sample
+        self.create_subscription(JointState, "motor_command", self._on_command, COMMAND_QOS, raw=True)
+        self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS, raw=True)
         self._imu = Imu()
         self._imu.header.frame_id = "base_link"
         self._imu.orientation_covariance[0] = -1.0
+        # messages reused every tick (filled in place: no allocation per sample)
+        self._cap_ah = cap = float(veh.params["battery.capacity_ah"])
+        self._batt = BatteryState(capacity=cap, design_capacity=cap, present=True,
+                                  power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO,
+                                  power_supply_status=BatteryState.POWER_SUPPLY_STATUS_DISCHARGING)
+        self._odom = Odometry()
+        self._odom.header.frame_id = "map"
+        self._odom.child_frame_id = "base_link"
+        self._rotors = JointState()
+        self._rotors.name = ROTORS
+        self._baro = FluidPressure(variance=0.0)
+        self._baro.header.frame_id = "base_link"
+        self._mag = MagneticField()
+        self._mag.header.frame_id = "base_link"
 
     def warm_up(self) -> None:
         """One simulated second of hover on copies of the plant and sensors: loads every kernel and
@@ -133,14 +148,14 @@ class QuadPlantNode(FlightwindNode):
         self.timer = self.rate_timer("physics", self.params["tick_rate_hz"], self._tick)
 
     # ------------------------------------------------------------------ inputs
-    def _on_command(self, msg: JointState) -> None:
-        if len(msg.effort) == 4:
-            self.throttle = [float(u) for u in msg.effort]
+    def _on_command(self, data: bytes) -> None:
+        effort = read_joint_effort(data)[1]
+        if len(effort) == 4:
+            self.throttle = list(effort)
             self.commanded = True
 
-    def _on_wind(self, msg: Vector3Stamped) -> None:
-        v = msg.vector
-        self.wind = (v.x, v.y, v.z)
+    def _on_wind(self, data: bytes) -> None:
+        self.wind = read_vector3_stamped(data)[1:]
 
     # ------------------------------------------------------------------ physics tick
     def _tick(self) -> None:
@@ -170,14 +185,13 @@ class QuadPlantNode(FlightwindNode):
             for fix in m.gps:
                 self._publish_gps(fix, t_ns)
             if m.baro_pressure_pa is not None:
-                msg = FluidPressure(fluid_pressure=float(m.baro_pressure_pa), variance=0.0)
+                msg = self._baro
+                msg.fluid_pressure = float(m.baro_pressure_pa)
                 msg.header.stamp = stamp_from_ns(t_ns)
-                msg.header.frame_id = "base_link"
                 self.publish("baro", msg)
             if m.mag_t is not None:
-                msg = MagneticField()
+                msg = self._mag
                 msg.header.stamp = stamp_from_ns(t_ns)
-                msg.header.frame_id = "base_link"
                 mx, my, mz = m.mag_t.tolist()
                 msg.magnetic_field.x, msg.magnetic_field.y, msg.magnetic_field.z = mx, my, mz
                 self.publish("mag", msg)
@@ -225,20 +239,15 @@ class QuadPlantNode(FlightwindNode):
         if force or (k >= 0 and k % self.n_batt == 0):
             out = plant._outputs()
             v_batt, i_batt = out[0], out[1]
-            P = self.vehicle.params
-            b = BatteryState(voltage=float(v_batt), current=float(i_batt), charge=float(
-                plant.battery_soc * P["battery.capacity_ah"]), capacity=float(P["battery.capacity_ah"]),
-                design_capacity=float(P["battery.capacity_ah"]), percentage=float(plant.battery_soc),
-                present=True, power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO,
-                power_supply_status=BatteryState.POWER_SUPPLY_STATUS_DISCHARGING)
+            b = self._batt
+            b.voltage, b.current = float(v_batt), float(i_batt)
+            b.charge, b.percentage = float(plant.battery_soc * self._cap_ah), float(plant.battery_soc)
             b.header.stamp = stamp
             self.publish("battery", b)
         if force or (k >= 0 and k % self.n_odom == 0):
             s = plant.state_tuple
-            o = Odometry()
+            o = self._odom
             o.header.stamp = stamp
-            o.header.frame_id = "map"
-            o.child_frame_id = "base_link"
             pp = o.pose.pose
             pp.position.x, pp.position.y, pp.position.z = s[0], s[1], s[2]
             qw, qx, qy, qz = s[6], s[7], s[8], s[9]
@@ -256,9 +265,8 @@ class QuadPlantNode(FlightwindNode):
             ta.x, ta.y, ta.z = s[10], s[11], s[12]
             self.publish("odometry", o)
         if (force and rotors) or (k >= 0 and k % self.n_rotor == 0):
-            j = JointState()
+            j = self._rotors
             j.header.stamp = stamp
-            j.name = ROTORS
             j.velocity = [float(w) for w in plant.state_tuple[13:17]]
             j.effort = [float(f) for f in plant.rotor_thrust_n()]
             self.publish("rotor_state", j)

@@ -25,7 +25,7 @@ from flightwind_ros.core.params import Param, ParamSchema, subtree
 from flightwind_ros.quad.estimator import ESTIMATOR_SCHEMA
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
-from .msg_util import ns_from_stamp, step_time, stamp_from_ns
+from .msg_util import ns_from_stamp, read_imu, read_odometry, step_time, stamp_from_ns
 from .node_base import SENSOR_QUEUE_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
 from .ros_params import merge_schemas
 
@@ -40,9 +40,12 @@ RANK = {"gps": 1, "baro": 2, "mag": 3}
 def odometry_world_velocity(o: Odometry) -> tuple:
     """World-frame velocity of an Odometry whose twist is in the body frame (child_frame_id)."""
     q = o.pose.pose.orientation
-    qw, qx, qy, qz = q.w, q.x, q.y, q.z
     v = o.twist.twist.linear
-    bx, by, bz = v.x, v.y, v.z
+    return body_to_world(q.w, q.x, q.y, q.z, v.x, v.y, v.z)
+
+
+def body_to_world(qw: float, qx: float, qy: float, qz: float, bx: float, by: float, bz: float) -> tuple:
+    """R(q) b: a body-frame vector in the world frame (q = body -> world, wxyz)."""
     return (
         (1 - 2 * (qy * qy + qz * qz)) * bx + 2 * (qx * qy - qw * qz) * by + 2 * (qx * qz + qw * qy) * bz,
         2 * (qx * qy + qw * qz) * bx + (1 - 2 * (qx * qx + qz * qz)) * by + 2 * (qy * qz - qw * qx) * bz,
@@ -102,12 +105,13 @@ class QuadSensorsNode(FlightwindNode):
         self.latency_ns: list[int] = []
         # Creation order matters under lockstep: messages of one instant are delivered together and the
         # executor serves subscriptions in creation order, so the IMU (the trigger) comes last.
-        self.create_subscription(Odometry, "odometry", self._on_odometry, SENSOR_SUB_QOS)
+        # raw CDR (msg_util readers) on the two 125-250 Hz inputs: no message tree built per sample
+        self.create_subscription(Odometry, "odometry", self._on_odometry, SENSOR_SUB_QOS, raw=True)
         self.create_subscription(NavSatFix, "gps", self._on_gps, SENSOR_QUEUE_QOS)
         self.create_subscription(TwistStamped, "gps/velocity", self._on_gps_velocity, SENSOR_QUEUE_QOS)
         self.create_subscription(FluidPressure, "baro", self._on_baro, SENSOR_QUEUE_QOS)
         self.create_subscription(MagneticField, "mag", self._on_mag, SENSOR_QUEUE_QOS)
-        self.create_subscription(Imu, "imu", self._on_imu, SENSOR_QUEUE_QOS)
+        self.create_subscription(Imu, "imu", self._on_imu, SENSOR_QUEUE_QOS, raw=True)
 
     def warm_up(self) -> None:
         """Every estimator update once on a copy (IMU, GPS, baro, mag) and one message conversion: loads
@@ -147,17 +151,16 @@ class QuadSensorsNode(FlightwindNode):
             self.est.update_mag(payload)
 
     # ------------------------------------------------------------------ callbacks
-    def _on_odometry(self, msg: Odometry) -> None:
-        if self.origin_ns is not None:
-            if not self.imu_seen:
-                # aligned but the plant waits for a first command: keep offering the aligned estimate
-                self._publish(ns_from_stamp(msg.header.stamp))
+    def _on_odometry(self, data: bytes) -> None:
+        if self.imu_seen:
             return
-        self.origin_ns = t_ns = ns_from_stamp(msg.header.stamp)
-        pp = msg.pose.pose
-        q = pp.orientation
-        self.est.reset(0.0, (pp.position.x, pp.position.y, pp.position.z), odometry_world_velocity(msg),
-                       (q.w, q.x, q.y, q.z))
+        t_ns, px, py, pz, qx, qy, qz, qw, vx, vy, vz, *_ = read_odometry(data)
+        if self.origin_ns is not None:
+            # aligned but the plant waits for a first command: keep offering the aligned estimate
+            self._publish(t_ns)
+            return
+        self.origin_ns = t_ns
+        self.est.reset(0.0, (px, py, pz), body_to_world(qw, qx, qy, qz, vx, vy, vz), (qw, qx, qy, qz))
         self._publish(t_ns)
 
     def _on_gps(self, msg: NavSatFix) -> None:
@@ -186,11 +189,11 @@ class QuadSensorsNode(FlightwindNode):
         m = msg.magnetic_field
         self._push(ns_from_stamp(msg.header.stamp), "mag", [m.x, m.y, m.z])
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, data: bytes) -> None:
         if self.origin_ns is None:
             return
         self.imu_seen = True
-        t_ns = ns_from_stamp(msg.header.stamp)
+        t_ns, _, _, _, _, gx, gy, gz, ax, ay, az = read_imu(data)
         if self.tracing:
             self.trace("imu_receive", t_ns)
         pend = sorted(self.pending)
@@ -199,8 +202,7 @@ class QuadSensorsNode(FlightwindNode):
         self.pending = [it for it in pend if it[0] > t_ns]
         for it in before:
             self._apply(it)
-        a, g = msg.linear_acceleration, msg.angular_velocity
-        self.est.update_imu(self._t(t_ns), [a.x, a.y, a.z], [g.x, g.y, g.z])
+        self.est.update_imu(self._t(t_ns), [ax, ay, az], [gx, gy, gz])
         for it in same:
             self._apply(it)
         self._publish(t_ns)

@@ -48,6 +48,17 @@ def reference_point(t_from_start_s: float, p, v, a, yaw: float) -> MultiDOFJoint
     return pt
 
 
+def fill_reference_point(pt: MultiDOFJointTrajectoryPoint, t_from_start_s: float, p, v, a, yaw: float) -> None:
+    """Overwrite a point made by :func:`reference_point` in place (no allocation per sample)."""
+    tr, vel, acc = pt.transforms[0], pt.velocities[0].linear, pt.accelerations[0].linear
+    tr.translation.x, tr.translation.y, tr.translation.z = float(p[0]), float(p[1]), float(p[2])
+    tr.rotation.w, tr.rotation.z = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    vel.x, vel.y, vel.z = float(v[0]), float(v[1]), float(v[2])
+    acc.x, acc.y, acc.z = float(a[0]), float(a[1]), float(a[2])
+    ns = int(round(t_from_start_s * 1e9))
+    pt.time_from_start.sec, pt.time_from_start.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+
+
 class TrajectoryNode(FlightwindNode):
     """Publishes the reference sampled from the core trajectory."""
 
@@ -56,6 +67,9 @@ class TrajectoryNode(FlightwindNode):
     SCHEMA = SCHEMA
     PUBLICATIONS = {"reference": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "stream"),
                     "path": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "latched")}
+
+    #: span of one tabulated block of reference samples, s
+    BLOCK_S = 1.0
 
     def setup(self) -> None:
         from flightwind_ros.quad.trajectory import build_trajectory, limits_from_params
@@ -68,6 +82,12 @@ class TrajectoryNode(FlightwindNode):
         self.k = 0
         self.publisher("reference")
         self.publisher("path")
+        # the reference is tabulated in blocks (one vectorised spline evaluation per block, like the
+        # batch runner's table) instead of one scalar evaluation (~0.3 ms) per sample
+        self._block_n = max(1, int(round(self.BLOCK_S / self.period_s)))
+        self._block_k0 = None
+        self._block = None
+        self._point = reference_point(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
 
     def start(self) -> None:
         self.t0_ns = self.now_ns()
@@ -84,6 +104,7 @@ class TrajectoryNode(FlightwindNode):
         self._msg = MultiDOFJointTrajectory()
         self._msg.header.frame_id = "map"
         self._msg.joint_names = ["base_link"]
+        self._msg.points = [self._point]
         self._publish_sample()
         self.rate_timer("reference", 1.0 / self.period_s, self._on_timer)
 
@@ -93,13 +114,23 @@ class TrajectoryNode(FlightwindNode):
             self.k += 1
             self._publish_sample()
 
+    def _sample(self, k: int) -> tuple:
+        """(t, position, velocity, acceleration, yaw) of sample ``k`` (t = k * period), from the block table."""
+        import numpy as np
+
+        j = k - (self._block_k0 if self._block_k0 is not None else k + 1)
+        if not 0 <= j < self._block_n:
+            self._block_k0, j = k, 0
+            s = self.traj.sample(self.period_s * np.arange(k, k + self._block_n))
+            self._block = list(zip(s.t_s.tolist(), s.position_m.tolist(), s.velocity_m_s.tolist(),
+                                   s.acceleration_m_s2.tolist(), s.yaw_rad.tolist()))
+        return self._block[j]
+
     def _publish_sample(self) -> None:
-        t = self.period_s * self.k
-        s = self.traj.sample(t)
+        t, p, v, a, yaw = self._sample(self.k)
         m = self._msg
         m.header.stamp = stamp_from_ns(self.t0_ns + int(round(t * 1e9)))
-        m.points = [reference_point(t, s.position_m.tolist(), s.velocity_m_s.tolist(),
-                                    s.acceleration_m_s2.tolist(), float(s.yaw_rad))]
+        fill_reference_point(self._point, t, p, v, a, yaw)
         self.publish("reference", m)
 
 

@@ -20,7 +20,7 @@ from flightwind_ros.core.params import Param, ParamSchema, subtree
 from flightwind_ros.graph.turbine_resolve import turbine_wind_schema
 from flightwind_ros.quad.scenario import WIND_SCHEMA
 
-from .msg_util import stamp_from_ns
+from .msg_util import read_odometry, stamp_from_ns
 from .node_base import SENSOR_SUB_QOS, FlightwindNode, run_node
 from .ros_params import merge_schemas
 
@@ -56,7 +56,7 @@ class WindFieldNode(FlightwindNode):
             if self.quad_wind is not None:
                 self.quad_wind.reset(p["seed"])
             self.publisher("/quad/wind")
-            self.create_subscription(Odometry, "/quad/odometry", self._on_odometry, SENSOR_SUB_QOS)
+            self.create_subscription(Odometry, "/quad/odometry", self._on_odometry, SENSOR_SUB_QOS, raw=True)
         self.turbine_wind = None
         if p["turbine.enabled"]:
             from flightwind_ros.graph.turbine_resolve import make_turbine_wind
@@ -81,9 +81,8 @@ class WindFieldNode(FlightwindNode):
             self._turbine_sample()
             self.rate_timer("turbine_wind", 1.0 / self.t_period_s, self._on_turbine)
 
-    def _on_odometry(self, msg: Odometry) -> None:
-        q = msg.pose.pose.position
-        self.position = (q.x, q.y, q.z)
+    def _on_odometry(self, data: bytes) -> None:
+        self.position = read_odometry(data)[1:4]
 
     def _on_quad(self) -> None:
         due = (self.now_ns() - self.t0_ns) // self.q_period_ns

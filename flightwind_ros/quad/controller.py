@@ -92,13 +92,44 @@ def _pade(delay_s: float):
     return control.tf(*control.pade(delay_s, 2))
 
 
+GAIN_MARGIN_NOTE = (
+    "gain_margin_db is python-control's margin(): of all phase crossovers (-180 deg) the one whose margin is "
+    "closest to 0 dB, so it may be a *lower* gain margin (negative dB). The loops with an integrator on 1/s^2 "
+    "(PID attitude, PID-like LQR position) have -270 deg of phase at low frequency: they are conditionally "
+    "stable, unstable if the loop gain drops by more than gain_margin_lower_db as well as if it rises by more "
+    "than gain_margin_upper_db (stability_margins(returnall=True) lists both crossovers). "
+    "stability_margin is the smallest distance of the Nyquist curve from -1.")
+
+
 def _margins(loop) -> dict:
+    """Margins of a loop transfer function: python-control's ``margin`` figures plus both gain margins of a
+    conditionally stable loop from ``stability_margins(returnall=True)`` (see :data:`GAIN_MARGIN_NOTE`).
+
+    Crossovers above 100× the gain crossover are left out of the upper/lower margins: there the phase of the
+    2nd-order Padé delay approximation wraps through -180° again at gains of -100 dB and less (an artefact of
+    the approximation, not a property of the loop)."""
     import control
 
     gm, pm, wg, wc = control.margin(loop)
-    return {"gain_margin_db": float(20 * math.log10(gm)) if np.isfinite(gm) and gm > 0 else None,
+    gms, pms, sms, wpcs, wgcs, wms = control.stability_margins(loop, returnall=True)
+    db = lambda g: float(20 * math.log10(g)) if np.isfinite(g) and g > 0 else None  # noqa: E731
+    w_lim = 100.0 * float(wc) if np.isfinite(wc) else np.inf
+    gms, wpcs = np.atleast_1d(gms), np.atleast_1d(wpcs)
+    keep = np.isfinite(gms) & (gms > 0) & (wpcs <= w_lim)
+    up = [(g, w) for g, w in zip(gms[keep], wpcs[keep]) if g > 1]
+    lo = [(g, w) for g, w in zip(gms[keep], wpcs[keep]) if g < 1]
+    gu = min(up) if up else None          # smallest gain increase that destabilises
+    gl = max(lo) if lo else None          # smallest gain decrease that destabilises
+    sm = float(np.min(sms)) if np.size(sms) else None
+    return {"gain_margin_db": db(gm),
             "phase_margin_deg": float(pm) if np.isfinite(pm) else None,
-            "crossover_rad_s": float(wc) if np.isfinite(wc) else None}
+            "crossover_rad_s": float(wc) if np.isfinite(wc) else None,
+            "gain_margin_upper_db": db(gu[0]) if gu else None,
+            "gain_margin_upper_rad_s": float(gu[1]) if gu else None,
+            "gain_margin_lower_db": db(gl[0]) if gl else None,
+            "gain_margin_lower_rad_s": float(gl[1]) if gl else None,
+            "conditionally_stable": gl is not None,
+            "stability_margin": sm}
 
 
 def _bw(sys) -> float:
@@ -111,6 +142,19 @@ def _bw(sys) -> float:
 def attitude_law(p: Mapping, inertia, engine: str | None = None):
     """The attitude law object named by ``attitude.law``."""
     return SlidingModeAttitude(p, inertia) if p["attitude.law"] == "sliding_mode" else AttitudePID(p, inertia, engine)
+
+
+def attitude_loop_transfer_functions(p: Mapping, vehicle) -> dict:
+    """Linearised attitude loop transfer functions L(s) = C(s) · motor lag · 1.5-sample delay (Padé) / s²,
+    broken at the angular-acceleration command, per axis {roll, pitch, yaw} (python-control ``TransferFunction``)."""
+    import control
+
+    s = control.tf("s")
+    om = float(np.mean(vehicle.omega_from_thrust(vehicle.hover_rotor_thrusts_n())))
+    motor = 1 / (vehicle.motor_time_constant_s(om) * s + 1)
+    plant = motor * _pade(1.5 / p["attitude.rate_hz"]) / s ** 2
+    law = attitude_law(p, vehicle.inertia_kg_m2)
+    return {name: law.linear_controller(i) * plant for i, name in enumerate(("roll", "pitch", "yaw"))}
 
 
 def loop_analysis(p: Mapping, vehicle) -> dict:
@@ -129,12 +173,9 @@ def loop_analysis(p: Mapping, vehicle) -> dict:
         out["closed_loop_poles"] = np.sort_complex(fs.design["eigenvalues"]).tolist()
         out["K"] = fs.design["K"].tolist()
         return out
-    law = attitude_law(p, vehicle.inertia_kg_m2)
     inner = {}
     inner_T = []
-    for i, name in enumerate(("roll", "pitch", "yaw")):
-        plant = motor * _pade(1.5 * ts_att) / s ** 2
-        loop = law.linear_controller(i) * plant
+    for i, (name, loop) in enumerate(attitude_loop_transfer_functions(p, vehicle).items()):
         t = control.feedback(loop, 1)
         inner_T.append(t)
         inner[name] = {"bandwidth_rad_s": _bw(t), **_margins(loop),

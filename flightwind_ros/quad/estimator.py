@@ -501,7 +501,7 @@ class StateEstimator:
     def __init__(self, params: Mapping, vehicle, imu=None, engine: str | None = None):
         from flightwind_ros.quad import estimator_kernels as ek
         from flightwind_ros.quad.jit import check_engine
-        from flightwind_ros.quad.magnetometer import field_enu_t
+        from flightwind_ros.quad.magnetometer import vehicle_field_enu_t
 
         self.engine = engine = check_engine(engine)
         self._kimu = ek.estimator_update_imu
@@ -509,7 +509,7 @@ class StateEstimator:
         self.p = dict(params)
         imu_dt = 1.0 / P["imu.rate_hz"]
         self.imu_dt_s = imu_dt
-        field = field_enu_t(P["mag.field_ut"], P["mag.declination_deg"], P["mag.inclination_deg"])
+        field = vehicle_field_enu_t(P)     # the magnetometer's field model: the autopilot's reference field
         g = vehicle.gravity_m_s2
         self.attitude = ComplementaryAttitude(imu_dt, params["attitude_tau_s"], params["heading_tau_s"],
                                               params["gyro_bias_tau_s"], g, params["accel_gate_m_s2"],

@@ -254,8 +254,11 @@ def sensor_figures(v: Vehicle, seed: int = 0) -> dict:
                    "altitude_mean_10s_m": float(alt.mean())}
     mag = Magnetometer(v, np.random.default_rng(ss[3]))
     m = np.array([mag.measure(np.eye(3)) for _ in range(2000)]) * 1e6
-    out["mag"] = {"field_enu_ut": mag.field_world_t * 1e6, "noise_ut": {"configured": P["mag.noise_ut"],
-                                                                       "measured": float(m.std(axis=0).mean())}}
+    from flightwind_ros.quad.magnetometer import field_elements
+
+    out["mag"] = {"field_model": mag.field_model, "field_enu_ut": mag.field_world_t * 1e6,
+                  **field_elements(mag.field_world_t),
+                  "noise_ut": {"configured": P["mag.noise_ut"], "measured": float(m.std(axis=0).mean())}}
     return out
 
 
@@ -322,7 +325,10 @@ def _fmt_sensors(r):
                  f" horizontal sigma {g['horizontal_sigma_m']['measured']:.3f} m (configured {g['horizontal_sigma_m']['configured']}),"
                  f" velocity sigma {g['velocity_sigma_m_s']['measured']:.3f} m/s")
     lines.append(f"  baro: altitude sigma {r['baro']['altitude_sigma_10s_m']:.3f} m over 10 s")
-    lines.append(f"  mag : field ENU {np.round(r['mag']['field_enu_ut'], 2).tolist()} uT, noise {r['mag']['noise_ut']['measured']:.3f} uT")
+    mg = r["mag"]
+    lines.append(f"  mag : {mg['field_model']} field ENU {np.round(mg['field_enu_ut'], 2).tolist()} uT "
+                 f"(F {mg['intensity_ut']:.1f} uT, D {mg['declination_deg']:+.1f} deg, I {mg['inclination_deg']:.1f} deg), "
+                 f"noise {mg['noise_ut']['measured']:.3f} uT")
     return "\n".join(lines)
 
 

@@ -175,6 +175,7 @@ class QuadSim:
         #: also loaded the scenario file adds its time here (see run_scenario)
         self.setup_s = time.perf_counter() - t_setup0
         self._setup_pending = True
+        self._runs = 0
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> SimResult:
         """Simulate; returns the time series and metrics."""
@@ -192,6 +193,13 @@ class QuadSim:
                                       f"{sc.scenario[key]!r} s (the window it starts)", sc.path)
         dt = self.dt_s
         veh = self.vehicle
+        if self._runs:
+            # every random stream restarts from the seed: the sensors (noise, turn-on biases, GPS queue, baro
+            # drift) and the estimator that holds the IMU calibration are rebuilt; plant, controller and wind reset
+            seed = sc.scenario["seed"]
+            self.sensors = SensorSuite(veh, seed, dt, engine=self.engine)
+            self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu, engine=self.engine)
+        self._runs += 1
         ctrl = self.controller
         plant = self.plant
         n_steps = int(round(dur / dt))
@@ -319,8 +327,7 @@ class QuadSim:
                 else:
                     thr = ctrl.step(t, s[0:3], s[3:6], s[6:10], s[10:13], ref, v_batt)
             if wind_model is not None and k % n_wind == 0:
-                w = wind_model.velocity(t, s[0:3])
-                wind = (float(w[0]), float(w[1]), float(w[2]))
+                wind = wind_model.velocity_tuple(t, s[0:3])
             if k % n_log == 0:
                 ep, ev, eq, _ = est.state
                 append((t,) + tuple(s[0:13]) + tuple(ref.position_m) + tuple(ref.velocity_m_s) + (ref.yaw_rad,)
@@ -402,8 +409,7 @@ class QuadSim:
                 else:
                     thr = ctrl.step(t, s[0:3], s[3:6], s[6:10], s[10:13], ref, v_batt)
             if wind_model is not None and j % n_wind == 0:
-                w = wind_model.velocity(t, s[0:3])
-                wind = (float(w[0]), float(w[1]), float(w[2]))
+                wind = wind_model.velocity_tuple(t, s[0:3])
             if j % n_log == 0:
                 ep, ev, eq, _ = est.state
                 append((t,) + tuple(s[0:13]) + tuple(ref.position_m) + tuple(ref.velocity_m_s) + (ref.yaw_rad,)

@@ -98,6 +98,9 @@ def tune_report(scenario: str | None) -> dict:
     veh = load_vehicle(sc.vehicle_path(), sc.vehicle_overrides)
     p = load_controller_params(sc.controller_path(), sc.controller_overrides)
     a = loop_analysis(p, veh)
+    from flightwind_ros.quad.controller import GAIN_MARGIN_NOTE
+
+    a["gain_margin_note"] = GAIN_MARGIN_NOTE
     a["scenario"] = sc.name
     a["vehicle"] = veh.name
     if p["type"] == "cascade":
@@ -123,13 +126,25 @@ def _tune_text(a: dict) -> str:
         poles = ", ".join(f"{re:.2f}{im:+.2f}j" for re, im in a["closed_loop_poles"])
         return f"{a['scenario']} ({a['vehicle']}): full-state LQR closed-loop poles: {poles}"
     lines = [f"{a['scenario']} ({a['vehicle']}): motor time constant {a['motor_time_constant_s'] * 1e3:.1f} ms",
-             "loop        bandwidth  gain margin  phase margin  crossover"]
+             "loop        bandwidth     gain margin up / down (at rad/s)   phase margin  crossover    |1+L|min"]
+    cond = False
     for grp in ("inner", "outer"):
         for ax, d in a[grp].items():
-            gm = "inf" if d["gain_margin_db"] is None else f"{d['gain_margin_db']:.1f} dB"
+            up = d.get("gain_margin_upper_db")
+            lo = d.get("gain_margin_lower_db")
+            gu = "inf" if up is None else f"+{up:.1f} dB ({d['gain_margin_upper_rad_s']:.3g})"
+            gl = "-" if lo is None else f"{lo:.1f} dB ({d['gain_margin_lower_rad_s']:.3g})"
+            cond = cond or bool(d.get("conditionally_stable"))
             pm = "-" if d["phase_margin_deg"] is None else f"{d['phase_margin_deg']:.1f} deg"
             wc = "-" if d["crossover_rad_s"] is None else f"{d['crossover_rad_s']:.2f} rad/s"
-            lines.append(f"{grp[:5]} {ax:<5}  {d['bandwidth_rad_s']:6.2f} rad/s  {gm:>10}  {pm:>11}  {wc}")
+            sm = "-" if d.get("stability_margin") is None else f"{d['stability_margin']:.2f}"
+            lines.append(f"{grp[:5]} {ax:<5}  {d['bandwidth_rad_s']:6.2f} rad/s  {gu:>17} / {gl:<16}  {pm:>11}  "
+                         f"{wc:>11}  {sm:>6}")
+    if cond:
+        lines.append("  gain margins: 'up' = the loop gain may rise by this much before instability; 'down' = the "
+                     "lower gain margin of a conditionally stable loop (the integrator on 1/s^2 gives -270 deg of "
+                     "phase at low frequency, so too LITTLE gain destabilises it too). python-control's margin() "
+                     "reports whichever is closer to 0 dB (gain_margin_db in --json); |1+L|min = stability margin.")
     r = a["bandwidth_rule"]
     lines.append(f"bandwidth rule: inner {a['inner_bandwidth_rad_s']:.2f} rad/s / outer "
                  f"{a['outer_bandwidth_rad_s']:.2f} rad/s = {r['ratio']:.2f} (>= {r['min_ratio']:g}: "

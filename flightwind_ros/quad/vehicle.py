@@ -135,9 +135,17 @@ VEHICLE_PARAMS = [
     Param("baro.ground_temperature_k", 288.15, "air temperature at the origin", "K", min=200.0, max=330.0),
     # magnetometer
     Param("mag.rate_hz", 50.0, "magnetometer output rate", "Hz", min=0.1, max=1000.0),
-    Param("mag.field_ut", 48.2, "total field intensity at the origin (WMM, PX4 SITL home)", "uT", min=1.0, max=100.0),
-    Param("mag.declination_deg", 3.2, "declination (east of true north positive)", "deg", min=-180.0, max=180.0),
-    Param("mag.inclination_deg", 63.6, "inclination (down positive)", "deg", min=-90.0, max=90.0),
+    Param("mag.field_model", "dipole",
+          "geomagnetic field: 'dipole' = IGRF-14 tilted dipole at the GPS origin (follows gps.origin_*), "
+          "'constant' = mag.field_ut / declination / inclination (e.g. WMM figures of the home, for HIL)",
+          choices=("dipole", "constant")),
+    Param("mag.epoch_year", 2025.0, "decimal year of the dipole field (IGRF-14 2025.0 + secular variation)", "year",
+          min=2025.0, max=2030.0),
+    Param("mag.field_ut", 48.2, "constant model: total field intensity at the origin (WMM, PX4 SITL home)", "uT",
+          min=1.0, max=100.0),
+    Param("mag.declination_deg", 3.2, "constant model: declination (east of true north positive)", "deg",
+          min=-180.0, max=180.0),
+    Param("mag.inclination_deg", 63.6, "constant model: inclination (down positive)", "deg", min=-90.0, max=90.0),
     Param("mag.noise_ut", 0.3, "noise 1 sigma per axis", "uT", min=0.0),
     Param("mag.hard_iron_ut", 0.0, "hard-iron bias 1 sigma per axis (drawn at start)", "uT", min=0.0),
 ]

@@ -104,6 +104,52 @@ def steady_operating_point(aero, params, wind_m_s: float) -> OperatingPoint:
     return OperatingPoint(v, w, 0.0, tq, q, thrust, law.region)
 
 
+@dataclass
+class RatedPoint:
+    """Where the model first reaches rated power in steady wind (see :func:`rated_wind_speed`)."""
+
+    wind_m_s: float
+    omega_rotor_rad_s: float
+    power_aero_w: float
+    power_elec_w: float
+    cp: float
+    tsr: float
+
+
+def rated_wind_speed(aero, params, rotor_radius_m: float, air_density: float = 1.225,
+                     bracket_m_s: tuple = (5.0, 25.0)) -> RatedPoint:
+    """The model's own rated wind speed: the lowest steady wind at which rated power is reached.
+
+    It is the root (``scipy.optimize.brentq``) of the criterion :func:`steady_operating_point` uses
+    to enter region 3: at the pitch set-point speed and fine pitch (0) the shaft power after
+    friction equals ``controller.torque.rated_power_mech_w`` (5 MW electrical / 0.944). Below it
+    the equilibrium is in region 2½ with less than rated power; above it rated power is held by
+    pitching. Depends only on the rotor's CP at TSR = Ω_rated R / V, so shear/tilt move it.
+    """
+    from scipy.optimize import brentq
+
+    n = params["drivetrain.gearbox_ratio"]
+    eta = params["drivetrain.gearbox_efficiency"]
+    t_c = params["drivetrain.coulomb_torque_nm"]
+    w_ref = params["controller.pitch.ref_gen_speed_rad_s"] / n
+    p_rated = params["controller.torque.rated_power_mech_w"]
+
+    def g(v):
+        q, _ = aero.torque_thrust(v, w_ref, 0.0)
+        return (q - t_c) * eta * w_ref - p_rated
+
+    lo, hi = bracket_m_s
+    if not (g(lo) < 0.0 < g(hi)):
+        raise SimulationError(f"rated wind speed: rated power is not reached at fine pitch between {lo} and {hi} m/s "
+                              f"(shaft power margin {g(lo):.3g} / {g(hi):.3g} W)")
+    v = brentq(g, lo, hi, xtol=1e-9)
+    q, _ = aero.torque_thrust(v, w_ref, 0.0)
+    p_aero = q * w_ref
+    area = math.pi * rotor_radius_m ** 2
+    return RatedPoint(v, w_ref, p_aero, params["drivetrain.generator_efficiency"] * p_rated,
+                      p_aero / (0.5 * air_density * area * v ** 3), w_ref * rotor_radius_m / v)
+
+
 class IdealGenerator:
     """Torque-following generator: air-gap torque = command; P_elec = η_gen · T · ω_gen."""
 
@@ -551,7 +597,13 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
         wall = time.perf_counter() - wall0
         sim_s = len(winds) * (pc["settle_s"] + pc["average_s"])
         loop_s = sum(r["wall_s"] for r in rows)          # time-stepping loops only
+        rp = rated_wind_speed(table, params, radius, rho)
+        rated = {"wind_m_s": rp.wind_m_s, "rotor_rpm": rp.omega_rotor_rad_s * 30 / math.pi, "cp": rp.cp, "tsr": rp.tsr,
+                 "power_elec_w": rp.power_elec_w, "published_wind_m_s": 11.4,
+                 "note": "the model's own rated wind: lowest steady wind reaching rated power at fine pitch "
+                         "(docs/turbine_control.md, Rated point)"}
         metrics = dict(meta, power_curve=rows, equilibria=[dict(wind_m_s=k, **v) for k, v in eq.items()],
+                       rated_point=rated,
                        real_time_factor=tm.real_time_factor(sim_s, loop_s), wall_s=loop_s,
                        setup_s=setup_s + (wall - loop_s),
                        real_time_factor_wall=tm.real_time_factor(sim_s, time.perf_counter() - wall_start),

@@ -69,6 +69,10 @@ def _sim_text(m: dict) -> str:
         for r in m["power_curve"]:
             lines.append(f"{r['wind_m_s']:6.1f} {r['rotor_rpm']:7.3f} {r['pitch_deg']:7.2f} {r['power_elec_w'] / 1e6:8.3f} "
                          f"{r['power_aero_w'] / 1e6:9.3f} {r['thrust_n'] / 1e3:7.1f}")
+        if m.get("rated_point"):
+            rp = m["rated_point"]
+            lines.append(f"model rated wind (rated power first reached): {rp['wind_m_s']:.3f} m/s at {rp['rotor_rpm']:.2f} rpm, "
+                         f"CP {rp['cp']:.4f} (published NREL 5-MW: {rp['published_wind_m_s']} m/s)")
     else:
         pe = m["power_elec_w"]
         lines += [f"mean electrical power {pe['mean'] / 1e6:.3f} MW (10-min means: "

@@ -96,7 +96,8 @@ def discretize(A: np.ndarray, B: np.ndarray, dt_s: float, intensity: float = mat
 
 
 class _Channel:
-    """One exactly-sampled shaping filter (scalar Python arithmetic for stepping)."""
+    """One exactly-sampled shaping filter; ``coeffs`` are its matrices as Python floats for stepping
+    (a 1- or 2-state filter costs a few scalar operations; numpy calls on 2-vectors cost µs each)."""
 
     def __init__(self, sigma, length_m, airspeed_m_s, component, dt_s):
         A, B, C = shaping_filter(sigma, length_m, airspeed_m_s, component)
@@ -105,6 +106,13 @@ class _Channel:
         self.n = A.shape[0]
         self.Ld = np.linalg.cholesky(self.Qd + 1e-300 * np.eye(self.n)) if self.n else None
         self.stationary_cov = _lyap_discrete(self.Ad, self.Qd)
+        #: n = 1: (a, l, c); n = 2: (a00, a01, a10, a11, l00, l10, l11, c0, c1) — Ld is lower triangular
+        if self.n == 1:
+            self.coeffs = (float(self.Ad[0, 0]), float(self.Ld[0, 0]), float(C[0, 0]))
+        else:
+            a, l_ = self.Ad, self.Ld
+            self.coeffs = (float(a[0, 0]), float(a[0, 1]), float(a[1, 0]), float(a[1, 1]),
+                           float(l_[0, 0]), float(l_[1, 0]), float(l_[1, 1]), float(C[0, 0]), float(C[0, 1]))
 
 
 def _lyap_discrete(Ad, Qd):
@@ -129,11 +137,28 @@ class DrydenTurbulence:
         self._cache: dict = {}
         self.reset(seed)
 
+    _BLOCK = 4096   # normals drawn per refill of the noise buffer
+
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        self._x = None
+        self._x = None        # filter states as Python floats: [x_u, x_v0, x_v1, x_w0, x_w1]
+        self._z: list = []    # buffered unit normals, consumed in the order single draws would give
+        self._zi = 0
+        self._key = None
+        self._ch = None
+
+    def _normals(self, n: int) -> list:
+        """The next ``n`` unit normals of the seeded stream (drawn in blocks: the same numbers, in the same
+        order, as ``n`` single draws from ``rng``)."""
+        z, i = self._z, self._zi
+        if i + n > len(z):
+            z = z[i:] + self.rng.standard_normal(max(self._BLOCK, n)).tolist()
+            i = 0
+            self._z = z
+        self._zi = i + n
+        return z[i:i + n]
 
     def sigmas(self, altitude_m: float) -> tuple[float, float, float]:
         return low_altitude_sigmas(altitude_m, self.w20_m_s)
@@ -159,15 +184,34 @@ class DrydenTurbulence:
 
     def sample(self, dt_s: float, altitude_m: float, airspeed_m_s: float) -> np.ndarray:
         """Advance one sample of ``dt_s``; return the gust (u, v, w) in m/s."""
-        ch = self.channels(dt_s, altitude_m, airspeed_m_s)
+        return np.array(self.sample_tuple(dt_s, altitude_m, airspeed_m_s))
+
+    def sample_tuple(self, dt_s: float, altitude_m: float, airspeed_m_s: float) -> tuple[float, float, float]:
+        """:meth:`sample` as a tuple of floats (the batch runner's and the wind node's hot path)."""
+        V = airspeed_m_s if airspeed_m_s > self.min_airspeed_m_s else self.min_airspeed_m_s
+        h = H_MIN_M if altitude_m < H_MIN_M else (H_MAX_M if altitude_m > H_MAX_M else altitude_m)
+        key = (dt_s, round(h * 4), round(V * 20))
+        if key != self._key:
+            self._ch = self.channels(dt_s, altitude_m, airspeed_m_s)
+            self._key = key
+        ch = self._ch
         if self._x is None:
-            self._x = [np.linalg.cholesky(c.stationary_cov) @ self.rng.standard_normal(c.n) for c in ch]
-        out = np.empty(3)
-        for i, c in enumerate(ch):
-            x = c.Ad @ self._x[i] + c.Ld @ self.rng.standard_normal(c.n)
-            self._x[i] = x
-            out[i] = float((c.C @ x)[0])
-        return out
+            x0 = []
+            for c in ch:
+                x0.extend((np.linalg.cholesky(c.stationary_cov) @ np.array(self._normals(c.n))).tolist())
+            self._x = x0
+        x = self._x
+        z = self._normals(5)
+        a, l_, c = ch[0].coeffs
+        xu = a * x[0] + l_ * z[0]
+        a00, a01, a10, a11, l00, l10, l11, c0, c1 = ch[1].coeffs
+        xv0 = a00 * x[1] + a01 * x[2] + l00 * z[1]
+        xv1 = a10 * x[1] + a11 * x[2] + (l10 * z[1] + l11 * z[2])
+        b00, b01, b10, b11, m00, m10, m11, d0, d1 = ch[2].coeffs
+        xw0 = b00 * x[3] + b01 * x[4] + m00 * z[3]
+        xw1 = b10 * x[3] + b11 * x[4] + (m10 * z[3] + m11 * z[4])
+        self._x = [xu, xv0, xv1, xw0, xw1]
+        return c * xu, c0 * xv0 + c1 * xv1, d0 * xw0 + d1 * xw1
 
     def series(self, n: int, dt_s: float, altitude_m: float, airspeed_m_s: float) -> np.ndarray:
         """``n`` consecutive samples (n, 3) at fixed conditions, generated vectorised (same process as sample())."""
@@ -176,7 +220,7 @@ class DrydenTurbulence:
         for i, c in enumerate(ch):
             rho = float(abs(np.linalg.eigvals(c.Ad)).max())
             burn = int(math.ceil(30.0 / max(1e-12, -math.log(rho))))  # e^-30: forgets the zero start
-            w = self.rng.standard_normal((n + burn, c.n)) @ c.Ld.T           # w_k ~ N(0, Qd)
+            w = np.reshape(self._normals((n + burn) * c.n), (n + burn, c.n)) @ c.Ld.T   # w_k ~ N(0, Qd)
             y = np.zeros(n + burn)
             for j in range(c.n):  # y = C (zI - Ad)^-1 w : one SISO filter per noise input
                 num, den = ss2tf(c.Ad, np.eye(c.n)[:, [j]], c.C, np.zeros((1, 1)))
@@ -207,17 +251,28 @@ class DrydenWind(WindModel):
         c, s = math.cos(heading), math.sin(heading)
         # columns: u (along the wind), v (left of it), w (up) in ENU
         self._frame = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self._cs = (c, s)
+        self._mean_t = tuple(float(v) for v in self.mean)
         self.airspeed_m_s = float(np.linalg.norm(self.mean))
         self.reset(seed)
 
     def reset(self, seed=None):
         self.turbulence.reset(seed)
         self._k = -1
-        self._gust = np.zeros(3)
+        self._v = self._mean_t
 
     def velocity(self, t_s, position_m):
+        return np.array(self.velocity_tuple(t_s, position_m))
+
+    def velocity_tuple(self, t_s, position_m) -> tuple[float, float, float]:
+        """:meth:`velocity` as a tuple of floats (hot loops)."""
         k = int(math.floor(t_s / self.sample_dt_s + 1e-9))
-        while self._k < k:
-            self._gust = self._frame @ self.turbulence.sample(self.sample_dt_s, float(position_m[2]), self.airspeed_m_s)
-            self._k += 1
-        return self.mean + self._gust
+        if self._k < k:
+            turb, dt, V, h = self.turbulence, self.sample_dt_s, self.airspeed_m_s, float(position_m[2])
+            c, s = self._cs
+            while self._k < k:
+                u, v, w = turb.sample_tuple(dt, h, V)
+                self._k += 1
+            mx, my, mz = self._mean_t
+            self._v = (mx + (c * u - s * v), my + (s * u + c * v), mz + w)
+        return self._v

@@ -22,6 +22,11 @@ class WindModel:
         """Air velocity (ENU, m/s) at ``t_s`` and ``position_m``."""
         raise NotImplementedError
 
+    def velocity_tuple(self, t_s: float, position_m: Sequence[float]) -> tuple[float, float, float]:
+        """:meth:`velocity` as a tuple of Python floats (hot loops; models may override it to skip numpy)."""
+        v = self.velocity(t_s, position_m)
+        return float(v[0]), float(v[1]), float(v[2])
+
     def reset(self, seed: int | None = None) -> None:
         """Restart at t = 0 (random models re-seed when ``seed`` is given)."""
 
