@@ -58,7 +58,7 @@ def test_judgement_is_the_core_judge():
     tv = t + dt
     s = LVRTSettings(k_factor=1.5, iq_max_pu=1.05)   # the core's law at the GB/T gain: 0.9 pu at 0.3 pu
     tr = np.zeros(t.size)
-    tr[tv > 2.0] = 1.0                               # trips 0.5 s after the clearance: not allowed
+    tr[np.flatnonzero(tv > 2.0)[0]] = 1.0            # a trip 0.5 s after the clearance: not allowed
     d = gm.find_dips(tv, g["v_grid_pu"])[0]
     rc = gm.reactive_current_response(tv, g["v_grid_pu"], g["i_q_pu"], d, s, tripped=tr)
     core = judge_ride_through(tv, g["v_grid_pu"], tr > 0.5, g["i_q_pu"], 1.0, s, dip_end_s=1.5)
@@ -66,6 +66,25 @@ def test_judgement_is_the_core_judge():
         assert rc[k] == core[k], k
     assert rc["curve_compliant"] is False and rc["settling_judged"]
     assert rc["response_s"] == max(core["rise_time_s"], core["response_time_s"])
+
+
+@pytest.mark.parametrize("v_dip, trip_after_s, passed, ride_through", [
+    (0.3, 0.3, False, False),    # 0.3 pu is above the 0.2 pu curve: a trip 0.3 s in is a violation
+    (0.1, 0.3, True, False),     # below the curve the trip is permitted (and stays latched to the end)
+    (0.3, None, True, True),     # rode through
+])
+def test_ride_through_verdict_from_the_trip_signal(v_dip, trip_after_s, passed, ride_through):
+    from flightwind_ros.analysis import grid_analysis
+
+    dt = 0.005
+    t, g = grid_run(duration_s=6.0, dt=dt, dip_start=1.0, dip_len=0.625, v_dip=v_dip)
+    if trip_after_s is not None:
+        g["tripped"] = (t + dt >= 1.0 + trip_after_s).astype(float)   # latched, as the protection does
+    g["t"] = t
+    m = grid_analysis.metrics(g, {})
+    row = next(r for r in grid_analysis.criteria(m) if r["name"].startswith("LVRT ride-through"))
+    assert row["passed"] is passed and m["lvrt"]["ride_through"] is ride_through
+    assert m["dips"][0]["curve"]["above_curve"] is (v_dip >= 0.2)
 
 
 def test_dips_within_the_hysteresis_band_are_not_lvrt_events():

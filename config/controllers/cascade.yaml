@@ -12,8 +12,8 @@
       # Bryson's rule: Q_ii = 1/(acceptable error)^2, R = 1/(acceptable acceleration)^2, per
       # 1 m/s^2 of commanded acceleration. Horizontal: 0.2 m, 1 m/s, 0.32 m s; vertical: 0.032 m
       # (altitude held ~6x tighter than x/y), 0.32 m/s, 0.032 m s. Horizontal weights are capped by
-      # the outer-loop phase margin through the attitude loop (40 deg here; q_position = 100 would
-      # leave 13 deg): tracking comes from the acceleration feed-forward, not from high gain.
+      # the outer-loop phase margin through the attitude loop (41 deg here; q_position = 100 would
+      # leave 28 deg with the 760 KV F450): tracking comes from the acceleration feed-forward, not from high gain.
       q_position: [25.0, 25.0, 1000.0]
       q_velocity: [1.0, 1.0, 10.0]
       q_integral: [10.0, 10.0, 1000.0]    # trims thrust-model error, battery sag, steady wind

@@ -32,8 +32,16 @@ def _summary_text(r: dict) -> str:
     if "tracking_rms_m" in q:
         lines.append("  quad tracking RMS [m]: " + ", ".join(f"{a}={v:.4f}" for a, v in q["tracking_rms_m"].items()))
     t = r.get("turbine", {})
-    if "power_w" in t and t["power_w"]["mean"] is not None:
-        lines.append(f"  turbine mean power {t['power_w']['mean'] / 1e6:.3f} MW")
+    pw = t.get("power_elec_w", t.get("power_w"))
+    if isinstance(pw, dict) and pw.get("mean") is not None:
+        lines.append(f"  turbine mean power {pw['mean'] / 1e6:.3f} MW")
+    g = r.get("grid", {})
+    for i, d in enumerate(g.get("dips", [])):
+        lines.append(f"  dip {i + 1}: {d['t_start_s']:.3f} s, {1e3 * d['duration_s']:.0f} ms, "
+                     f"min {d['v_min_pu']:.3f} pu ({g['voltage_signals']['dip_detection']})")
+    for name, h in g.get("harmonics", {}).get("currents", {}).items():
+        if h.get("thd") is not None and h.get("max_order", 0) >= 2:
+            lines.append(f"  THD {name}: {100 * h['thd']:.3f} % (f1 {h['f1_hz']:.4g} Hz, {h['cycles']} cycles)")
     for key, d in t.get("fatigue", {}).items():
         dels = ", ".join(f"m={k[1:]}: {v:.4g}" for k, v in d["del"].items())
         lines.append(f"  DEL {key} ({d['basis']}): {dels}")

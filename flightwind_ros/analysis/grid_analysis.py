@@ -210,20 +210,18 @@ def metrics(sig: dict, run_info: dict | None = None) -> dict:
             if vs["curve"] != vs["dip_detection"]:
                 during = v_curve[d.i_start:max(d.i_end, d.i_start + 1)]
                 dm[f"{vs['curve']}_residual"] = float(np.median(during))
-            if "i_q_pu" in sig:
-                rc = grid_metrics.reactive_current_response(
-                    t[seg], np.asarray(sig[vs["law"]], float)[seg], np.asarray(sig["i_q_pu"], float)[seg],
-                    d, s, v_curve_pu=v_curve[seg], tripped=None if tripped is None else tripped[seg],
-                    settling=code["settling"])
+            iq = np.asarray(sig["i_q_pu"], float) if "i_q_pu" in sig else np.zeros(t.size)
+            rc = grid_metrics.reactive_current_response(
+                t[seg], np.asarray(sig[vs["law"]], float)[seg], iq[seg], d, s, v_curve_pu=v_curve[seg],
+                tripped=None if tripped is None else tripped[seg], settling=code["settling"])
+            dm["curve"] = {k: rc[k] for k in ("curve_compliant", "above_curve", "min_margin_pu")}
+            if "i_q_pu" in sig:        # without it only the curve part of the judgement applies
                 dm["reactive_current"] = rc
-                judged.append(rc)
+            judged.append(rc)
             m["dips"].append(dm)
         m["_dips"] = dips
         if dips and tripped is not None:
-            if judged:
-                curve_ok = all(rc["curve_compliant"] for rc in judged)
-            else:  # no reactive current recorded: judge the curve alone
-                curve_ok = timeline["compliant"]
+            curve_ok = all(rc["curve_compliant"] for rc in judged)
             m["lvrt"]["curve_compliant"] = bool(curve_ok)
             m["lvrt"]["ride_through"] = bool(curve_ok and not np.any(tripped > 0.5))
         elif dips:
@@ -342,9 +340,7 @@ def criteria(m: dict) -> list[dict]:
                               "no trip signal recorded: ride-through not verifiable", "", basis))
     else:
         ok = lv["curve_compliant"]
-        judged = [d["reactive_current"] for d in m["dips"] if "reactive_current" in d]
-        bad = (sum(1 for rc in judged if not rc["curve_compliant"]) if judged
-               else lv.get("trip_onsets_above_curve", 0))
+        bad = sum(1 for d in m["dips"] if not d["curve"]["curve_compliant"])
         rows.append(criterion("LVRT ride-through (trips above the curve)", bad, 0, ok,
                               ("rode through: stayed connected" if lv["ride_through"] else
                                "tripped only where the curve permits it") if ok

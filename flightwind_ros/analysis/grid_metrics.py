@@ -148,7 +148,8 @@ def reactive_current_response(t_s, v_law_pu, iq_pu, dip: Dip, settings: LVRTSett
 
     ``t_s`` are the instants the samples describe; ``v_law_pu`` the terminal voltage (the law's input),
     ``v_curve_pu`` the voltage judged against the curve (default ``v_law_pu``), ``tripped`` the trip
-    flag (None: not recorded, judged as never tripped and reported as such). The arrays should
+    flag (None: not recorded, judged as never tripped and reported as such), judged at its onsets
+    (rising edges; a flag already set at the first sample is no onset). The arrays should
     span this dip only (from the end of the previous one to the start of the next), so a later
     trip is not judged against this dip's curve.
 
@@ -167,7 +168,10 @@ def reactive_current_response(t_s, v_law_pu, iq_pu, dip: Dip, settings: LVRTSett
     v_law = np.asarray(v_law_pu, float)
     v_curve = v_law if v_curve_pu is None else np.asarray(v_curve_pu, float)
     tr = np.zeros(t.size, bool) if tripped is None else np.asarray(tripped, float) > 0.5
-    j = judge_ride_through(t, v_curve, tr, iq, dip.t_start, s, v_law_pu=v_law, dip_end_s=dip.t_end,
+    # a trip is judged where it happens, its onset: the protection latches it, and staying disconnected
+    # after a permitted trip (beyond the curve window) is its consequence, not a second violation
+    onset = tr & ~np.concatenate((tr[:1], tr[:-1]))
+    j = judge_ride_through(t, v_curve, onset, iq, dip.t_start, s, v_law_pu=v_law, dip_end_s=dip.t_end,
                            measure_window_s=window_s, band_pu=SETTLING_BAND_PU)
     n_win = window_samples(t, window_s)
     iq_m = causal_mean(iq, n_win)

@@ -300,6 +300,7 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
         return _run_lockstep(plan, run_dir, bag, paths, env, echo_logs, wall0)
     procs: list[_Proc] = []
     sched_report: dict[str, str] = {}
+    scenario_start_ns = None
     failed = None
     reason = ""
     try:
@@ -310,20 +311,26 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
                 cmd += ["--params-file", f]
             pr = _Proc(n.name, cmd, env, echo=echo_logs)
             procs.append(pr)
-            sched = node_scheduling(n) if realtime_scheduling else None
-            if sched is not None:
-                pr.sched = sched
-                applied = sched.apply(pr.p.pid)
-                sched_report[n.name] = applied
-                (log.info if applied == sched.describe() else log.warning)("%s: %s", n.name, applied)
+            # applied once the node has started (below): its imports, set-up and warm-up run time-shared,
+            # so seconds of start-up work at a real-time priority cannot starve the nodes already running
+            pr.sched = node_scheduling(n) if realtime_scheduling else None
             if n.executable == "bag_recorder":
                 if not pr.ready.wait(start_timeout_s):
                     failed, reason = n.name, "did not report 'recording to' in time"
                     break
         # the scenario's time starts when every node runs its timers (start-up gates open)
         t_wait = time.monotonic() + start_timeout_s
+
+        def apply_scheduling() -> None:
+            for pr in procs:
+                if pr.sched is not None and pr.name not in sched_report and pr.started.is_set() \
+                        and pr.poll() is None:
+                    applied = pr.sched.apply(pr.p.pid)
+                    sched_report[pr.name] = applied
+                    (log.info if applied == pr.sched.describe() else log.warning)("%s: %s", pr.name, applied)
         while failed is None and time.monotonic() < t_wait and not all(
                 pr.started.is_set() for pr, n in zip(procs, order) if n.ours):
+            apply_scheduling()
             for pr in procs:
                 if pr.poll() is not None:
                     failed = pr.name
@@ -331,10 +338,9 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
                         "\n  ".join(list(pr.tail)[-8:])
                     break
             time.sleep(0.05)
-        for pr in procs:   # threads created before the first apply() (none expected) get it too
-            if pr.sched is not None and pr.poll() is None:
-                pr.sched.apply(pr.p.pid)
+        apply_scheduling()
         t_start = time.monotonic()
+        scenario_start_ns = time.time_ns()   # ROS time of real-time nodes = system clock
         while failed is None and time.monotonic() - t_start < plan.duration_s:
             for pr in procs:
                 rc = pr.poll()
@@ -345,6 +351,7 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
                     break
             time.sleep(0.05)
     finally:
+        scenario_end_ns = time.time_ns()
         # the recorder last: it records until everything else has stopped
         for pr in sorted(procs, key=lambda p: p.name == "bag_recorder" or "recorder" in p.name):
             rc = pr.stop()
@@ -354,7 +361,8 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
     if failed:
         log.error("run stopped: %s", reason)
     return RunResult(failed is None, run_dir, bag, False, wall, failed, reason, collect_stats(paths["stats_dir"]),
-                     {"scheduling": sched_report})
+                     {"scheduling": sched_report, "scenario_start_ns": scenario_start_ns,
+                      "scenario_end_ns": scenario_end_ns})
 
 
 def _run_lockstep(plan: GraphPlan, run_dir: Path, bag: Path | None, paths: dict, env: dict, echo: bool,

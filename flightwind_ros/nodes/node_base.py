@@ -105,7 +105,15 @@ def percentile_summary(samples_ns: list[int]) -> dict:
 
 
 class RateTimer:
-    """A node-clock timer at ``rate_hz`` that records how late each call is (ns)."""
+    """A node-clock timer at ``rate_hz`` that records how late each call is (ns).
+
+    Lateness is measured against the rcl timer's own schedule (the call's due time is
+    ``now + time_until_next_call - period`` inside the callback), not against the clock time
+    read when the timer object was made: the two differ by however long ``create_timer`` took
+    (measured: up to 4 ms when a higher-priority process ran in between), which used to show up
+    as a constant offset on every call. When rcl skipped calls (a call later than a period),
+    the lateness is counted from the first skipped due time.
+    """
 
     def __init__(self, node: "FlightwindNode", name: str, rate_hz: float, callback: Callable[[], None]):
         self.name = name
@@ -116,6 +124,8 @@ class RateTimer:
         self.lateness_ns: list[int] = []
         #: clock time the present call was due (its grid time: now minus its lateness)
         self.nominal_ns = 0
+        self._last_due: int | None = None
+        self._node = node
         self._clock = node.get_clock()
         self._t0 = self._clock.now().nanoseconds
         # under lockstep the event loop calls _fire() itself at the timer's deadlines (no rcl timer)
@@ -126,16 +136,29 @@ class RateTimer:
         return self._t0 + ((t_ns - self._t0) // self.period_ns + 1) * self.period_ns
 
     def next_deadline_ns(self) -> int:
-        """Clock time of the next call (lockstep advances the clock to the earliest of these)."""
-        now = self._clock.now().nanoseconds
-        return self._t0 + ((now - self._t0) // self.period_ns + 1) * self.period_ns
+        """Clock time of the next call."""
+        if self.timer is not None:
+            tun = self.timer.time_until_next_call()
+            if tun is not None:
+                return self._clock.now().nanoseconds + tun
+        return self.due_after_ns(self._clock.now().nanoseconds)
 
     def _fire(self) -> None:
         now = self._clock.now().nanoseconds
-        k = (now - self._t0) // self.period_ns
-        self.nominal_ns = self._t0 + k * self.period_ns
+        tun = self.timer.time_until_next_call() if self.timer is not None else None
+        if tun is None:   # driven by the lockstep loop at its deadlines: the grid from the start time
+            due = self._t0 + (now - self._t0) // self.period_ns * self.period_ns
+            late = now - due
+        else:
+            due = now + tun - self.period_ns
+            first = due if self._last_due is None else min(due, self._last_due + self.period_ns)
+            late = now - first
+        self._last_due = due
+        self.nominal_ns = due
         if len(self.lateness_ns) < 2_000_000:
-            self.lateness_ns.append(now - self.nominal_ns)
+            self.lateness_ns.append(late)
+        if self._node.tracing:
+            self._node.trace(f"timer.{self.name}", now - late, now)
         self.calls += 1
         self.callback()
 

@@ -195,10 +195,11 @@ class QuadSim:
         veh = self.vehicle
         if self._runs:
             # every random stream restarts from the seed: the sensors (noise, turn-on biases, GPS queue, baro
-            # drift) and the estimator that holds the IMU calibration are rebuilt; plant, controller and wind reset
-            seed = sc.scenario["seed"]
-            self.sensors = SensorSuite(veh, seed, dt, engine=self.engine)
-            self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu, engine=self.engine)
+            # drift) are rebuilt (0.5 ms) and the estimator takes the new IMU's calibration; plant, controller,
+            # estimator and wind are reset below
+            self.sensors = SensorSuite(veh, sc.scenario["seed"], dt, engine=self.engine)
+            if sc.estimator["use_imu_calibration"]:
+                self.estimator.set_calibration(self.sensors.imu)
         self._runs += 1
         ctrl = self.controller
         plant = self.plant
