@@ -218,23 +218,7 @@ def _scenario(ctx):
     from flightwind_ros.turbine import scenario as ts
 
     src = ctx.turbine_path
-    doc = ctx.turbine_doc or {}
-    if "scenario" not in doc:
-        raise ConfigError("turbine.scenario", None, "the turbine scenario has no 'scenario:' section", src)
-    parts = {}
-    for name, schema in ts.KNOWN_SECTIONS.items():
-        sec = doc.get(name) or {}
-        if not isinstance(sec, dict):
-            raise ConfigError(name, sec, "expected a mapping", src)
-        try:
-            parts[name] = schema.validate(sec)
-        except ConfigError as err:
-            raise ConfigError(f"{name}.{err.key}", err.value, err.allowed, src) from None
-    sc = ts.TurbineScenario(parts["scenario"], parts["wind"], parts["power_curve"], parts["grid"], Path(src))
-    try:
-        ts._cross_checks(sc)
-    except ConfigError as err:
-        raise err.with_source(src) from None
+    sc = ts.scenario_from_doc(ctx.turbine_doc or {}, src)
     if sc.scenario["kind"] != "time":
         raise ConfigError("scenario.kind", sc.scenario["kind"], "the graph runs time simulations ('time')", src)
     return sc

@@ -76,9 +76,6 @@ class QuadControllerNode(FlightwindNode):
         """Two samples (position + attitude loop) on a copy of the controller: loads its kernels."""
         import copy
 
-        from flightwind_ros.quad.fast_loop import warm_up
-
-        warm_up()
         c = copy.deepcopy(self.ctrl)
         v = c.vehicle.nominal_voltage_v
         c.reset(v)

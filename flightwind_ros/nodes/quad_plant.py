@@ -127,9 +127,6 @@ class QuadPlantNode(FlightwindNode):
         reaches the first GPS fix, baro and mag sample, so the first real ticks pay for none of it."""
         import copy
 
-        from flightwind_ros.quad.fast_loop import warm_up
-
-        warm_up()
         plant, sensors = copy.deepcopy(self.plant), copy.deepcopy(self.sensors)
         seen = set()
         for _ in range(int(round(1.0 / self.dt_s))):

@@ -118,9 +118,6 @@ class QuadSensorsNode(FlightwindNode):
         the compiled kernels before the first real IMU sample (measured: ~150 ms on the first one)."""
         import copy
 
-        from flightwind_ros.quad.fast_loop import warm_up
-
-        warm_up()
         est = copy.deepcopy(self.est)
         est.reset(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         for k in range(1, 4):

@@ -72,8 +72,9 @@ def make_wind(p: Mapping, seed: int):
 RTF_NOTE = ("real_time_factor = simulated s / wall s of the simulation loop only (after the numba kernels are "
             "loaded: fast_loop.warm_up runs before the timer); real_time_factor_wall = simulated s / (setup_s + "
             "kernel_load_s + wall_time_s + metrics_s): scenario/vehicle/controller loading, LQR design and "
-            "bandwidth check, trajectory build, the kernels' cache load (or first compile) and the metrics — what "
-            "one `flightwind sim quad` costs; neither counts interpreter start-up and package imports")
+            "bandwidth check, trajectory build (with the first, lazy imports of numba, python-control and scipy "
+            "parts in a fresh process), the kernels' cache load (or first compile) and the metrics — what one "
+            "`flightwind sim quad` costs; neither counts interpreter start-up and the imports of the CLI itself")
 
 
 def check_duration(duration_s, log_rate_hz: float = 100.0, key: str = "--duration", source: str | None = None) -> float:

@@ -108,7 +108,11 @@ class TurbineScenario:
 
 def load_scenario(path: str | os.PathLike) -> TurbineScenario:
     """Read and validate a scenario file; one :class:`ConfigError` per problem, naming file and key."""
-    doc = read_yaml(path)
+    return scenario_from_doc(read_yaml(path), path)
+
+
+def scenario_from_doc(doc, path: str | os.PathLike) -> TurbineScenario:
+    """Validate an already parsed scenario document that came from ``path`` (paths resolve against it)."""
     src = str(path)
     if not isinstance(doc, dict):
         raise ConfigError("<file>", src, "expected a mapping with sections scenario:, wind:, ...")
