@@ -111,3 +111,12 @@ def test_scalar_fast_path_equals_the_matrix_recursion():
     for k in range(300):
         t = k * 0.004
         assert w.velocity_tuple(t, (0, 0, 8.0)) == tuple(w2.velocity(t, (0, 0, 8.0)))
+
+
+def test_velocity_tuple_equals_velocity_for_every_model():
+    """The runner's hot path (`velocity_tuple`) returns exactly what `velocity` returns."""
+    models = [ConstantWind((1.0, -2.0, 0.5)), StepWind((0.0, 0.5, 0.0), 2.0, (0.1, 0.0, 0.0), rise_s=0.5),
+              SumWind([ConstantWind((1, 0, 0)), StepWind((0, 1, 0), 1.0)])]
+    for w in models:
+        for t in np.linspace(0.0, 4.0, 81):
+            assert w.velocity_tuple(t, (0, 0, 1.0)) == tuple(w.velocity(t, (0, 0, 1.0)).tolist()), (w, t)

@@ -39,6 +39,35 @@ def test_realtime_quad_graph_records_everything(tmp_path, capsys):
             topic = t if t.startswith("/") else ns[node] + t
             total[topic] = total.get(topic, 0) + n
     assert total["/quad/imu"] > 100 and total["/quad/motor_command"] > 100   # the loop closed
+    # the control chain ran at its real-time priority (or the run says why not)
+    sched = res.summary["scheduling"]
+    for node, prio in (("quad_plant", 80), ("quad_sensors", 81), ("quad_controller", 82)):
+        assert sched[node] == f"SCHED_FIFO priority {prio}" or "not permitted" in sched[node], sched
+    assert sched["bag_recorder"] == "SCHED_FIFO priority 20" or "not permitted" in sched["bag_recorder"]
     for topic, n in total.items():
         if n:
             assert summary[topic]["count"] == n, topic                     # nothing lost
+
+
+def test_scheduling_from_scenario_and_validation(tmp_path):
+    """A scenario's per-node ``scheduling`` replaces the default; bad entries are one ConfigError each."""
+    import pytest
+
+    from flightwind_ros.core.params import ConfigError
+    from flightwind_ros.graph.runner import DEFAULT_SCHEDULING, Scheduling, node_scheduling
+
+    sc = tmp_path / "s.yaml"
+    doc = {"graph": {"name": "s"}, "quad": {"scenario": str(config_path("scenarios", "quad_figure8.yaml"))},
+           "nodes": {"trajectory": {"scheduling": {"policy": "fifo", "priority": 70, "cpus": [0]}},
+                     "quad_plant": {}, "bag_recorder": {"scheduling": {"policy": "other", "nice": 5}}}}
+    sc.write_text(yaml.safe_dump(doc))
+    plan = load_graph_scenario(sc)
+    assert node_scheduling(plan.node("trajectory")) == Scheduling("fifo", 70, 0, (0,))
+    assert node_scheduling(plan.node("quad_plant")) == DEFAULT_SCHEDULING["quad_plant"]
+    assert node_scheduling(plan.node("bag_recorder")).describe() == "SCHED_OTHER nice 5"
+    for bad, key in (({"policy": "deadline"}, "policy"), ({"policy": "fifo", "priority": 100}, "priority"),
+                     ({"policy": "fifo", "cpus": [99]}, "cpus"), ({"nice": -30}, "nice"), ({"prio": 5}, "prio")):
+        doc["nodes"]["trajectory"]["scheduling"] = bad
+        sc.write_text(yaml.safe_dump(doc))
+        with pytest.raises(ConfigError, match=key):
+            load_graph_scenario(sc)

@@ -82,3 +82,69 @@ def test_descriptors_ranges_and_int_for_float(tmp_path):
             node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def _odometry(frame_id, child, values):
+    from nav_msgs.msg import Odometry
+
+    o = Odometry()
+    o.header.frame_id, o.child_frame_id = frame_id, child
+    o.header.stamp.sec, o.header.stamp.nanosec = 12, 345_678_901
+    pp, tw = o.pose.pose, o.twist.twist
+    (pp.position.x, pp.position.y, pp.position.z, pp.orientation.x, pp.orientation.y, pp.orientation.z,
+     pp.orientation.w, tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z) = values
+    o.pose.covariance = [float(i) for i in range(36)]
+    o.twist.covariance = [-float(i) for i in range(36)]
+    return o
+
+
+# frame ids of every length mod 8: the readers' alignment (XCDR1, relative to the encapsulation) is exercised
+FRAMES = ["", "m", "ab", "map", "base", "odom_", "base_l", "base_li", "base_link"]
+
+
+@pytest.mark.parametrize("frame_id", FRAMES)
+def test_raw_readers_equal_rclpy_deserialisation(frame_id):
+    """The hot-path raw CDR readers return exactly what rclpy's deserialisation gives (bit for bit)."""
+    import random
+
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import BatteryState, Imu, JointState
+
+    from flightwind_ros.nodes import msg_util as mu
+
+    rng = random.Random(len(frame_id))
+    for child in FRAMES[::3]:
+        vals = [rng.uniform(-1e3, 1e3) for _ in range(13)]
+        raw = serialize_message(_odometry(frame_id, child, vals))
+        o = deserialize_message(raw, type(_odometry("", "", vals)))
+        got = mu.read_odometry(raw)
+        assert got[0] == mu.ns_from_stamp(o.header.stamp) and list(got[1:]) == vals
+    imu = Imu()
+    imu.header.frame_id = frame_id
+    imu.header.stamp.sec = 3
+    imu.orientation_covariance[0] = -1.0
+    imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = 0.1, -0.2, 0.3
+    imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = 1.5, -2.5, 9.80665
+    assert mu.read_imu(serialize_message(imu)) == (3_000_000_000, 0.0, 0.0, 0.0, 1.0, 0.1, -0.2, 0.3, 1.5, -2.5,
+                                                  9.80665)
+    b = BatteryState(voltage=15.123, current=7.0)
+    b.header.frame_id = frame_id
+    raw = serialize_message(b)
+    assert mu.read_battery_voltage(raw)[1] == float(deserialize_message(raw, BatteryState).voltage)  # float32
+    for pos in ([], [1.0], [1.0, 2.0, 3.0]):
+        j = JointState(name=["rotor_0", frame_id, "r"], position=pos, effort=[0.1, 0.25, 1.0])
+        j.header.frame_id = frame_id
+        assert mu.read_joint_effort(serialize_message(j))[1] == (0.1, 0.25, 1.0)
+    assert mu.read_joint_effort(serialize_message(JointState(name=["a"])))[1] == ()
+    v = Vector3Stamped()
+    v.header.frame_id = frame_id
+    v.vector.x, v.vector.y, v.vector.z = 3.25, -1.0, 1e-300
+    assert mu.read_vector3_stamped(serialize_message(v))[1:] == (3.25, -1.0, 1e-300)
+
+
+def test_raw_reader_rejects_non_cdr():
+    from flightwind_ros.nodes.msg_util import CdrError, read_odometry
+
+    with pytest.raises(CdrError):
+        read_odometry(b"\x00\x00\x00\x00" + bytes(40))   # big-endian encapsulation: not what rclpy writes

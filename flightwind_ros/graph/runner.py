@@ -130,7 +130,11 @@ class Scheduling:
 #: priorities, downstream above upstream so a sample goes through the chain before its producer
 #: continues with slower work, as a Linux autopilot schedules its IMU driver, estimator and rate
 #: controller; the other timer-driven nodes come next, so that they hold their rates ahead of
-#: unrelated time-sharing work; the recorder stays time-shared (deep queues absorb its delays).
+#: unrelated time-sharing work. The recorder gets the lowest real-time priority: it runs whenever the
+#: nodes are idle, and is never starved by time-shared work. Time-shared, it was (measured at start-up,
+#: with the other nodes still importing): its reliable readers stopped acknowledging, the publishers'
+#: histories filled, and their ``publish`` blocked for up to 330 ms: priority inversion through DDS
+#: flow control.
 DEFAULT_SCHEDULING: dict[str, Scheduling] = {
     "quad_controller": Scheduling("fifo", 82),
     "quad_sensors": Scheduling("fifo", 81),
@@ -140,6 +144,7 @@ DEFAULT_SCHEDULING: dict[str, Scheduling] = {
     "turbine_controller": Scheduling("fifo", 62),
     "grid_interface": Scheduling("fifo", 61),
     "turbine_plant": Scheduling("fifo", 60),
+    "bag_recorder": Scheduling("fifo", 20),
 }
 
 

@@ -43,8 +43,9 @@ from .ros_params import declare_schema, merge_schemas, params_file_from_args
 
 # ------------------------------------------------------------------ QoS (REP 2003)
 #: Publishers of streams: reliable, so both best-effort subscribers and the reliable recorder match;
-#: a deep history keeps a briefly slow recorder from losing samples.
-STREAM_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: a deep history (4 s at 250 Hz) keeps a briefly slow recorder from losing samples and keeps
+#: ``publish`` from blocking on its acknowledgements (a full reliable history blocks the writer).
+STREAM_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: Subscribers of sensor streams: best effort, shallow (newest sample wins).
 SENSOR_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
@@ -157,10 +158,13 @@ class RateTimer:
         self.nominal_ns = due
         if len(self.lateness_ns) < 2_000_000:
             self.lateness_ns.append(late)
+        self.calls += 1
         if self._node.tracing:
             self._node.trace(f"timer.{self.name}", now - late, now)
-        self.calls += 1
-        self.callback()
+            self.callback()
+            self._node.trace(f"callback.{self.name}", now, self._clock.now().nanoseconds)
+        else:
+            self.callback()
 
 
 class GcWatch:

@@ -106,7 +106,7 @@ class QuadSensorsNode(FlightwindNode):
         # Creation order matters under lockstep: messages of one instant are delivered together and the
         # executor serves subscriptions in creation order, so the IMU (the trigger) comes last.
         # raw CDR (msg_util readers) on the two 125-250 Hz inputs: no message tree built per sample
-        self.create_subscription(Odometry, "odometry", self._on_odometry, SENSOR_SUB_QOS, raw=True)
+        self._odom_sub = self.create_subscription(Odometry, "odometry", self._on_odometry, SENSOR_SUB_QOS, raw=True)
         self.create_subscription(NavSatFix, "gps", self._on_gps, SENSOR_QUEUE_QOS)
         self.create_subscription(TwistStamped, "gps/velocity", self._on_gps_velocity, SENSOR_QUEUE_QOS)
         self.create_subscription(FluidPressure, "baro", self._on_baro, SENSOR_QUEUE_QOS)
@@ -150,6 +150,11 @@ class QuadSensorsNode(FlightwindNode):
     # ------------------------------------------------------------------ callbacks
     def _on_odometry(self, data: bytes) -> None:
         if self.imu_seen:
+            # aligned and flying: the truth is not needed any more; in real time drop the subscription
+            # (125 deliveries/s less in this high-priority process); lockstep keeps its entities fixed
+            if not self.externally_driven and self._odom_sub is not None:
+                self.destroy_subscription(self._odom_sub)
+                self._odom_sub = None
             return
         t_ns, px, py, pz, qx, qy, qz, qw, vx, vy, vz, *_ = read_odometry(data)
         if self.origin_ns is not None:

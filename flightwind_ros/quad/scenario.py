@@ -3,7 +3,7 @@
 A scenario is a YAML file with one section per concern; sections this module does
 not know (e.g. ``nodes:`` used by ``flightwind run``) are ignored::
 
-    scenario:   {name, duration_s, seed, log_rate_hz, stop_at_battery_reserve, disturbance_*}
+    scenario:   {name, duration_s, seed, log_rate_hz, stop_at_battery_reserve, disturbance_*, oscillation_highpass_hz}
     vehicle:    {file: ../vehicles/f450.yaml, plant_dt_s, overrides: {payload: {mass_kg: 1.8}}}
     trajectory: {preset: figure8, period_s: 8.0, retime: false, ...}   (trajectory.TRAJECTORY_SCHEMA)
     wind:       {model: none | constant | step | dryden, velocity_m_s, step_time_s, w20_m_s, ...}

@@ -49,9 +49,13 @@ class ConstantWind(WindModel):
         if v.shape != (3,) or not np.all(np.isfinite(v)):
             raise ValueError(f"wind velocity must be 3 finite numbers (ENU, m/s), got {velocity_m_s!r}")
         self.velocity_m_s = v
+        self._t = tuple(float(x) for x in v)
 
     def velocity(self, t_s, position_m):
         return self.velocity_m_s.copy()
+
+    def velocity_tuple(self, t_s, position_m):
+        return self._t
 
 
 class StepWind(WindModel):
@@ -68,6 +72,8 @@ class StepWind(WindModel):
             raise ValueError(f"rise_s must be >= 0, got {rise_s}")
         self.t_step_s = float(t_step_s)
         self.rise_s = float(rise_s)
+        self._b = tuple(float(x) for x in self.before)
+        self._a = tuple(float(x) for x in self.after)
 
     def velocity(self, t_s, position_m):
         if t_s < self.t_step_s:
@@ -76,6 +82,14 @@ class StepWind(WindModel):
             a = (t_s - self.t_step_s) / self.rise_s
             return (1 - a) * self.before + a * self.after
         return self.after.copy()
+
+    def velocity_tuple(self, t_s, position_m):
+        if t_s < self.t_step_s:
+            return self._b
+        if self.rise_s > 0 and t_s < self.t_step_s + self.rise_s:
+            a = (t_s - self.t_step_s) / self.rise_s
+            return tuple((1 - a) * b + a * c for b, c in zip(self._b, self._a))
+        return self._a
 
 
 class SumWind(WindModel):
