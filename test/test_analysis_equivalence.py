@@ -6,7 +6,6 @@ with the runner's own metrics.json values (the same pure functions, fed from dec
 """
 import math
 
-import numpy as np
 import pytest
 
 from flightwind_ros.analysis.analyze import analyze_bag

@@ -376,10 +376,11 @@ def test_cli_surface_flags_unconverged_points(tmp_path, capsys):
     """TSR <= 1.5 with the shipped tilt/shear leaves root-cylinder elements without a root: flagged in the
     ROSCO file, the CSV, the JSON and a warning on stderr."""
     rc = main(["bem", "surface", "--tsr", "0.5:3:6", "--pitch=0:10:3", "--out", str(tmp_path), "--json"])
-    out = json.loads(capsys.readouterr().out) if rc == 0 else None
-    err = capsys.readouterr().err
+    captured = capsys.readouterr()
     assert rc == 0
+    out = json.loads(captured.out)
     n_bad = out["unconverged_points"]
+    assert f"WARNING: {n_bad} of 18 grid points" in captured.err
     assert 0 < n_bad < 18 and len(out["unconverged"]) == n_bad
     assert all(p["tsr"] <= 1.5 for p in out["unconverged"])
     csv = np.loadtxt(tmp_path / "cp_ct_cq.csv", delimiter=",", skiprows=1)

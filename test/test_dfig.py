@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 from flightwind_ros.core.params import ConfigError
-from flightwind_ros.turbine.dfig import (DFIG, DFIG_SCHEMA, DFIGParameters, equivalent_circuit, operating_point,
+from flightwind_ros.turbine.dfig import (DFIG, DFIG_SCHEMA, DFIGParameters, operating_point,
                                          resistance_at_temperature)
 from flightwind_ros.turbine.grid_interface import GridInterface
 

@@ -81,7 +81,6 @@ def test_pure_accelerometer_and_pure_gyro_fail_in_the_turn():
     f = turn_truth(5.0)[4]
     roll_acc = math.atan2(f[1], f[2])
     assert abs(math.degrees(BANK - roll_acc)) == pytest.approx(30.0)
-    p = ESTIMATOR_SCHEMA.validate({"use_imu_calibration": False})
     veh = load_vehicle()
     suite = SensorSuite(veh, seed=3)
     gyro_only = ComplementaryAttitude(1 / 500, tau_s=1e9, gyro_bias_tau_s=0)

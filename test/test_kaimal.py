@@ -1,5 +1,4 @@
 """Kaimal turbulence (PSD, turbulence intensity), IEC EOG shape, measured CSV wind."""
-import math
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ def test_iec_constants():
 
 def test_psd_matches_kaimal_within_band():
     v = 12.0
-    f_all, p_all = [], []
+    p_all = []
     for seed in range(8):
         k = KaimalTurbulence(v, "B", duration_s=1200.0, dt_s=0.1, seed=seed, scale_to_sigma=False)
         f, p = welch(k.fluctuation, fs=10.0, nperseg=2048)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from flightwind_ros.core.errors import SimulationError
-from flightwind_ros.core.rotations import angle_between, from_axis_angle, from_euler, to_euler, to_matrix
+from flightwind_ros.core.rotations import angle_between, from_axis_angle, from_euler, to_euler
 from flightwind_ros.quad.body import angular_momentum_world, reference_derivative
 from flightwind_ros.quad.environment import ground_effect_factor
 from flightwind_ros.quad.plant import QuadrotorPlant, make_rhs

@@ -6,7 +6,6 @@ Where /usr/bin/chromium exists: headless Chromium opens the report, and the scre
 import base64
 import io
 import re
-import shutil
 import subprocess
 from pathlib import Path
 

@@ -5,7 +5,6 @@ in the bag give one line on stderr and exit code 2 (never a traceback).
 """
 from __future__ import annotations
 
-import argparse
 import logging
 import sys
 from pathlib import Path

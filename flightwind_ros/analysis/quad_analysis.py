@@ -21,7 +21,7 @@ import numpy as np
 
 from . import plots
 from .bag_reader import BagData
-from .signals import criterion, hold, interp, stats
+from .signals import criterion, hold, stats
 
 Z_ERROR_LIMIT_M = 0.3
 ROLL_OSC_LIMIT_DEG = 5.0

@@ -43,3 +43,15 @@ def resolve(path: str | os.PathLike, base: str | os.PathLike | None = None) -> P
     if p.exists():
         return p.resolve()
     return config_path(str(p))
+
+
+def find_scenario(name: str | os.PathLike) -> Path:
+    """A scenario file: ``name`` itself if it exists, else ``config/scenarios/<name>[.yaml]``.
+
+    Returns ``Path(name)`` unchanged when neither exists, so the loader reports that path as missing.
+    """
+    p = Path(name)
+    if p.exists():
+        return p
+    cand = config_path("scenarios", p.name if p.suffix == ".yaml" else p.name + ".yaml")
+    return cand if cand.exists() and len(p.parts) == 1 else p

@@ -28,7 +28,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from flightwind_ros.core.params import ConfigError, Param, ParamSchema, check_multiple, read_ros_params
+from flightwind_ros.core.params import ConfigError, Param, ParamSchema, check_multiple
 from flightwind_ros.core.paths import config_path
 from flightwind_ros.quad.attitude_pid import ATTITUDE_PID_PARAMS, AttitudePID
 from flightwind_ros.quad.full_state_lqr import FULL_STATE_PARAMS, FullStateLQR

@@ -46,7 +46,7 @@ from typing import Mapping
 
 import numpy as np
 
-from flightwind_ros.core.params import ConfigError, Param, ParamSchema
+from flightwind_ros.core.params import ConfigError, Param
 
 LQR_POSITION_PARAMS = [
     Param("position.rate_hz", 100.0, "position-loop sample rate", "Hz", min=1.0, max=2000.0),

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail, flatten, read_yaml
-from flightwind_ros.core.paths import config_path, resolve
+from flightwind_ros.core.paths import find_scenario, resolve
 
 def _check_time_windows(v: dict) -> None:
     """The metric and disturbance windows must start inside the run (else no sample is ever judged)."""
@@ -137,11 +137,7 @@ def scenario_from_dict(doc: Mapping, path: str | None = None) -> Scenario:
 
 def load_scenario(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Read and validate a scenario file; ``overrides`` maps sections to values (nested)."""
-    p = str(path)
-    if not os.path.exists(p):
-        cand = config_path("scenarios", p if p.endswith(".yaml") else p + ".yaml")
-        if cand.exists():
-            p = str(cand)
+    p = str(find_scenario(path))
     doc = read_yaml(p)
     if overrides:
         doc = dict(doc or {})

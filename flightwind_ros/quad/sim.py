@@ -19,7 +19,6 @@ objects use; ``engine="python"`` is the readable loop of :meth:`QuadSim._loop_re
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -225,7 +224,6 @@ class QuadSim:
         use_est = self.estimator_enabled
         est = self.estimator
         est.reset(0.0, s[0:3], s[3:6], s[6:10])
-        sensors = self.sensors
         wind_model = self.wind
         if wind_model is not None:
             wind_model.reset(sc.scenario["seed"])

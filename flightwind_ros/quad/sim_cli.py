@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 
 log = logging.getLogger("flightwind.sim.quad")
 
@@ -11,14 +10,9 @@ DEFAULT_SCENARIO = "quad_figure8.yaml"
 
 
 def _scenario_path(name: str | None) -> str:
-    from flightwind_ros.core.paths import config_path
+    from flightwind_ros.core.paths import find_scenario
 
-    if name is None:
-        return str(config_path("scenarios", DEFAULT_SCENARIO))
-    if os.path.exists(name):
-        return name
-    cand = config_path("scenarios", name if name.endswith(".yaml") else name + ".yaml")
-    return str(cand) if cand.exists() else name
+    return str(find_scenario(DEFAULT_SCENARIO if name is None else name))
 
 
 def _fmt_xyz(d: dict) -> str:
@@ -89,7 +83,6 @@ def _sim(args: argparse.Namespace) -> int:
 def tune_report(scenario: str | None) -> dict:
     """Loop analysis of the scenario's controller on its vehicle."""
     from flightwind_ros.quad.controller import loop_analysis
-    from flightwind_ros.quad.sim import QuadSim
     from flightwind_ros.quad.scenario import load_scenario
     from flightwind_ros.quad.controller import load_controller_params
     from flightwind_ros.quad.vehicle import load_vehicle

@@ -497,7 +497,6 @@ class GridInterface:
         p = self.p
         i_s = complex(x[0], x[1])
         i_r = complex(x[2], x[3])
-        i_f = complex(x[4], x[5])
         vt_mag = abs(vt)
         vhat = vt / vt_mag if vt_mag > 1e-3 else 1.0 + 0j
         if lvrt_mode:
@@ -689,7 +688,7 @@ class GridInterface:
         kr, kf = self.rsc_gains, self.gsc_gains
         wr_pu = p.omega_r_pu(key)
         plants = {}
-        lm, lr, ls = p.lm, p.lr, p.ls
+        lm, lr = p.lm, p.lr
         lf = self.lf
         sbase = p.s_base_va
         x = self.x

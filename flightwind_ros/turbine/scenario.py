@@ -107,7 +107,10 @@ class TurbineScenario:
 
 
 def load_scenario(path: str | os.PathLike) -> TurbineScenario:
-    """Read and validate a scenario file; one :class:`ConfigError` per problem, naming file and key."""
+    """Read and validate a scenario file (or a name in config/scenarios); one :class:`ConfigError` per problem."""
+    from flightwind_ros.core.paths import find_scenario
+
+    path = find_scenario(path)
     return scenario_from_doc(read_yaml(path), path)
 
 

@@ -18,7 +18,6 @@ balance in regions 1–2½, rated power at the pitch set point in region 3); run
 from __future__ import annotations
 
 import csv
-import json
 import logging
 import math
 import time
