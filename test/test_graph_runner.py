@@ -71,3 +71,36 @@ def test_scheduling_from_scenario_and_validation(tmp_path):
         sc.write_text(yaml.safe_dump(doc))
         with pytest.raises(ConfigError, match=key):
             load_graph_scenario(sc)
+
+
+def test_runaway_real_time_node_demotes_itself():
+    """The RLIMIT_RTTIME guard: a real-time node that computes without blocking gets SIGXCPU and continues
+    time-shared instead of holding a CPU (a spinning SCHED_FIFO node once starved the shared machine)."""
+    import os
+    import subprocess
+    import sys
+
+    import pytest
+
+    from flightwind_ros.graph.runner import Scheduling
+
+    code = ("import os, time\n"
+            "from flightwind_ros.nodes.node_base import StopFlag\n"
+            "StopFlag().install()\n"
+            "print('ready', flush=True)\n"
+            "t = time.process_time()\n"
+            "while time.process_time() - t < 1.5 and os.sched_getscheduler(0) != os.SCHED_OTHER: pass\n"
+            "print('policy', os.sched_getscheduler(0), flush=True)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        applied = Scheduling("fifo", 5).apply(p.pid)
+        if "not permitted" in applied:
+            pytest.skip(applied)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0
+    assert out.strip() == f"policy {os.SCHED_OTHER}"          # demoted before its 1.5 s of CPU were up
+    assert "real-time CPU budget exceeded" in err

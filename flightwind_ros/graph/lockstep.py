@@ -8,19 +8,18 @@ acknowledgements:
   they still talk only through topics (DDS, intra-process delivery), and the recorder
   records them like in a real-time run;
 * the loop advances simulated time to the next timer deadline of any node (an event
-  clock: no empty steps), publishes ``/clock``, and runs callbacks with a zero-timeout
-  wait until nothing is ready any more: every message published at this instant has
-  been consumed, and everything its consumers published in turn, before time moves.
+  clock: no empty steps), publishes ``/clock``, calls the timers due then (node order), and
+  delivers every message published since, and everything its consumers publish in turn
+  (:class:`Dispatcher`, a fixed order, no wait sets) before time moves.
 
 Why not (a): on these 2-core machines each lockstep instant would need a round trip
 through every process (clock -> plant -> estimator -> controller -> plant -> ack), about
 five DDS hops of 0.1-0.5 ms each, plus distributed termination detection to know that
 data-triggered chains are complete; 500 instants per simulated second would make the
-graph slower than real time. In one process, a chain completes inside one spin, delivery
-is synchronous, and the order of callbacks within an instant is fixed (the single-threaded
-executor serves timers, then subscriptions in creation order), so two runs with the same
-seed produce identical message data regardless of machine load, and the run goes as fast
-as the CPU allows.
+graph slower than real time. In one process, a chain completes inside one instant and the
+order of callbacks within an instant is fixed (timers, then subscriptions in node and
+creation order), so two runs with the same seed produce identical message data regardless
+of machine load, and the run goes as fast as the CPU allows.
 
 Ordering within an instant (what makes the graph reproduce the batch runner): timers due at
 t run first (plant tick: integrate to t and sample the sensors; trajectory; wind), then the
@@ -33,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import signal
 import sys
 import time

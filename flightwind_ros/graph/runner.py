@@ -18,7 +18,7 @@ import json
 import logging
 import os
 import random
-import shutil
+import resource
 import signal
 import subprocess
 import sys
@@ -28,7 +28,6 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flightwind_ros.core.errors import SimulationError
 
 from .scenario import GraphPlan
 
@@ -108,6 +107,11 @@ class Scheduling:
                 else:
                     pol = os.SCHED_FIFO if self.policy == "fifo" else os.SCHED_RR
                     try:
+                        if tid == pid:
+                            # runaway guard: a real-time thread that computes this long without blocking
+                            # gets SIGXCPU (the node then demotes itself to time-sharing, node_base) and,
+                            # at the hard limit, is killed; a spinning real-time node starved the machine
+                            resource.prlimit(pid, resource.RLIMIT_RTTIME, RT_CPU_LIMIT_US)
                         os.sched_setscheduler(tid, pol, os.sched_param(self.priority))
                     except PermissionError:
                         try:
@@ -125,27 +129,37 @@ class Scheduling:
         return what + (f", CPUs {list(self.cpus)}" if self.cpus else "")
 
 
+#: RLIMIT_RTTIME (soft, hard) of a real-time node, µs of CPU without a blocking call: at the soft limit the
+#: node gets SIGXCPU and continues time-shared (a callback longer than 0.5 s is a bug in a real-time node),
+#: at the hard limit the kernel kills it
+RT_CPU_LIMIT_US = (500_000, 5_000_000)
+
 #: Default scheduling of our executables in real-time runs (a scenario's ``nodes.<name>.scheduling``
 #: replaces it). The quadrotor's sensor -> estimator -> controller chain gets the highest fixed
 #: priorities, downstream above upstream so a sample goes through the chain before its producer
 #: continues with slower work, as a Linux autopilot schedules its IMU driver, estimator and rate
-#: controller; the other timer-driven nodes come next, so that they hold their rates ahead of
-#: unrelated time-sharing work. The recorder gets the lowest real-time priority: it runs whenever the
-#: nodes are idle, and is never starved by time-shared work. Time-shared, it was (measured at start-up,
+#: controller; the other nodes come next in rate-monotonic order (125 Hz trajectory and wind, then the
+#: 100 Hz turbine chain), so that they hold their rates ahead of unrelated time-sharing work. The
+#: recorder gets the lowest real-time priority: it runs whenever the nodes are idle, and is never
+#: starved by time-shared work. Time-shared, it was (measured at start-up,
 #: with the other nodes still importing): its reliable readers stopped acknowledging, the publishers'
 #: histories filled, and their ``publish`` blocked for up to 330 ms: priority inversion through DDS
 #: flow control.
 DEFAULT_SCHEDULING: dict[str, Scheduling] = {
-    "quad_controller": Scheduling("fifo", 82),
+    "quad_controller": Scheduling("fifo", 82),      # 250 Hz chain
     "quad_sensors": Scheduling("fifo", 81),
     "quad_plant": Scheduling("fifo", 80),
-    "trajectory": Scheduling("fifo", 60),
-    "wind_field": Scheduling("fifo", 60),
+    "trajectory": Scheduling("fifo", 70),           # 125 Hz timers (rate-monotonic: above the 100 Hz chain)
+    "wind_field": Scheduling("fifo", 70),
+    "grid_interface": Scheduling("fifo", 63),       # 100 Hz turbine chain, downstream above upstream
     "turbine_controller": Scheduling("fifo", 62),
-    "grid_interface": Scheduling("fifo", 61),
-    "turbine_plant": Scheduling("fifo", 60),
+    "turbine_plant": Scheduling("fifo", 61),
     "bag_recorder": Scheduling("fifo", 20),
 }
+
+
+#: what every node returns to at the end of the scenario window
+TIME_SHARED = Scheduling("other", 0)
 
 
 def node_scheduling(spec) -> Scheduling | None:
@@ -357,6 +371,11 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
             time.sleep(0.05)
     finally:
         scenario_end_ns = time.time_ns()
+        # real time only for the scenario window: shutdown and finalisation run time-shared, so a node
+        # that misbehaves while stopping cannot hold a CPU at a real-time priority
+        for pr in procs:
+            if pr.sched is not None and pr.name in sched_report and pr.poll() is None:
+                TIME_SHARED.apply(pr.p.pid)
         # the recorder last: it records until everything else has stopped
         for pr in sorted(procs, key=lambda p: p.name == "bag_recorder" or "recorder" in p.name):
             rc = pr.stop()

@@ -348,8 +348,7 @@ class FlightwindNode(Node):
             gc.freeze()
             self.gc_watch.reset()
             self.start()
-            self.get_logger().info(f"{STARTED_MARK} (warm-up {1e3 * warm_s:.0f} ms, "
-                                   f"{gc.get_freeze_count()} objects frozen)")
+            self.get_logger().info(f"{STARTED_MARK} (warm-up {1e3 * warm_s:.0f} ms)")
 
     def flush_publishers(self, timeout_s: float = 1.0) -> None:
         """Wait until reliable subscribers acknowledged the last messages (the recorder gets the final ones)."""
@@ -404,6 +403,19 @@ class StopFlag:
             self.signal = signal.Signals(signum).name
         signal.signal(signal.SIGINT, handler)
         signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGXCPU, lambda _s, _f: demote_to_time_sharing())
+
+
+def demote_to_time_sharing() -> None:
+    """SIGXCPU (the runner's RLIMIT_RTTIME guard): this real-time process computed too long without
+    blocking; continue under the normal time-sharing scheduler instead of starving the machine."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+    print("real-time CPU budget exceeded (a callback ran >= 0.5 s without blocking): continuing "
+          "time-shared (SCHED_OTHER)", file=sys.stderr, flush=True)
 
 
 def make_executor():

@@ -23,7 +23,7 @@ from flightwind_ros.quad.controller import CONTROLLER_SCHEMA
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
 from .msg_util import diagnostic, ns_from_stamp, read_battery_voltage, read_odometry
-from .node_base import COMMAND_QOS, NEWEST_ONLY_QOS, SENSOR_SUB_QOS, FlightwindNode, percentile_summary, run_node
+from .node_base import NEWEST_ONLY_QOS, SENSOR_SUB_QOS, FlightwindNode, percentile_summary, run_node
 from .quad_sensors import body_to_world
 from .ros_params import merge_schemas
 
