@@ -97,7 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
         gp.set_defaults(func=lambda a, _gp=gp: (_gp.print_help(), 2)[1])
     demo = sub.add_parser("demo", help="the main job: default scenario, recorded to a bag, with its report",
                           description="Run the default scenario (recorded to a bag) and write its report.")
-    demo.add_argument("--out", default="runs/demo", help="output folder (default: %(default)s)")
+    demo.add_argument("--out", default=None,
+                      help="output folder for the bag, run files and report (default: runs/demo-<date>-<time>)")
     demo.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     add_json_flag(demo)
     demo.set_defaults(func=_demo)

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import logging
 import time
 from pathlib import Path
@@ -60,38 +59,30 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if res.ok else 1
 
 
-def _report_function():
-    """The analysis package's report function, if it has one (``analyze_bag(bag, out)``)."""
-    for modname in ("flightwind_ros.analysis.cli", "flightwind_ros.analysis.analyze"):
-        try:
-            mod = importlib.import_module(modname)
-        except ModuleNotFoundError:
-            continue
-        for name in ("analyze_bag", "report_bag", "make_report"):
-            fn = getattr(mod, name, None)
-            if callable(fn):
-                return fn
-    return None
+def _report_text(report: dict) -> str:
+    """Report path and the pass/fail criteria, one line each."""
+    lines = [f"  report: {report.get('report')}"]
+    for c in report.get("criteria", []):
+        verdict = {True: "PASS", False: "FAIL", None: "n/a "}[c.get("passed")]
+        value = c.get("value")
+        shown = f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
+        lines.append(f"    {verdict} {c['name']}: {shown} {c.get('unit', '')} (limit {c.get('limit')}) - "
+                     f"{c.get('reason', '')}")
+    return "\n".join(lines)
 
 
 def demo(args: argparse.Namespace) -> int:
     """The main job: default scenario (both systems) recorded to a bag under ``args.out``, then its report."""
+    from flightwind_ros.analysis import analyze_bag
     from flightwind_ros.cli import emit
 
-    out = Path(args.out)
+    out = Path(args.out or time.strftime("runs/demo-%Y%m%d-%H%M%S"))
     lockstep = not getattr(args, "realtime", False)
     summ, res = run_scenario("default.yaml", args.duration, str(out / "bag"), lockstep, str(out / "run"),
                              echo_logs=False)
-    fn = _report_function()
-    if res.ok and fn is not None:
-        try:
-            summ["report"] = fn(str(res.bag), str(out / "report"))
-        except TypeError:
-            summ["report"] = fn(str(res.bag))
-    elif fn is None:
-        summ["report"] = None
-        log.info("no analysis report function yet (flightwind_ros.analysis.cli.analyze_bag)")
-    emit(args, summ, lambda s: _text(s) + (f"\n  report: {s['report']}" if s.get("report") else ""))
+    if res.ok:
+        summ["report"] = analyze_bag(str(res.bag), str(out / "report"))
+    emit(args, summ, lambda s: _text(s) + ("\n" + _report_text(s["report"]) if s.get("report") else ""))
     return 0 if res.ok else 1
 
 

@@ -308,7 +308,9 @@ def run_graph(plan: GraphPlan, run_dir: str | os.PathLike, bag: str | os.PathLik
     bag = Path(bag) if bag is not None else (run_dir / "bag" if has_recorder else None)
     if bag is not None and bag.exists():
         if any(bag.iterdir()):
-            raise FileExistsError(f"bag folder {bag} exists and is not empty; choose another --bag")
+            from flightwind_ros.core.params import ConfigError
+            raise ConfigError("--bag", str(bag), "the bag folder exists and is not empty: choose another "
+                              "(a bag is never overwritten)")
         bag.rmdir()
     paths = prepare(plan, run_dir, bag, lockstep)
     env = run_environment(env)
