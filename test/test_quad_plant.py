@@ -6,7 +6,8 @@ import pytest
 
 from flightwind_ros.core.errors import SimulationError
 from flightwind_ros.core.rotations import angle_between, from_axis_angle, from_euler, to_euler
-from flightwind_ros.quad.body import angular_momentum_world, reference_derivative
+from flightwind_ros.quad.body import (angular_momentum_world, reference_derivative,
+                                     torque_for_angular_acceleration)
 from flightwind_ros.quad.environment import ground_effect_factor
 from flightwind_ros.quad.plant import QuadrotorPlant, make_rhs
 from flightwind_ros.quad.vehicle import load_vehicle, resolve_vehicle_path, vehicle_from_params
@@ -257,3 +258,12 @@ def test_wind_produces_drag_toward_the_wind(f450):
     u = f450.hover_trim()["throttle"]
     p.run(u, 0.5, wind_world_m_s=(5.0, 0.0, 0.0))
     assert p.velocity_m_s[0] > 0.05
+
+
+def test_torque_for_angular_acceleration_inverts_euler_equation():
+    # Euler: J dω/dt = τ - ω × Jω, so τ(α) fed back into the equation must return α.
+    J = np.array([[0.02, 0.001, 0.0], [0.001, 0.025, 0.0], [0.0, 0.0, 0.04]])
+    alpha, omega = np.array([1.5, -2.0, 0.7]), np.array([3.0, -1.0, 5.0])
+    tau = np.array(torque_for_angular_acceleration(J.tolist(), alpha, omega))
+    np.testing.assert_allclose(np.linalg.solve(J, tau - np.cross(omega, J @ omega)), alpha, rtol=1e-12)
+    np.testing.assert_allclose(torque_for_angular_acceleration(J.tolist(), alpha, omega, False), J @ alpha)

@@ -27,6 +27,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from flightwind_ros.core.params import Param
+from flightwind_ros.quad.body import torque_for_angular_acceleration
 
 ATTITUDE_PID_PARAMS = [
     Param("attitude.rate_hz", 1000.0, "attitude-loop sample rate", "Hz", min=10.0, max=10000.0),
@@ -178,20 +179,7 @@ class AttitudePID:
         st[10:13] = out
         st[13:16] = e
         st[16] = 1.0 if sat_any else 0.0
-        J = self.J
-        ax, ay, az = out
-        tx = J[0][0] * ax + J[0][1] * ay + J[0][2] * az
-        ty = J[1][0] * ax + J[1][1] * ay + J[1][2] * az
-        tz = J[2][0] * ax + J[2][1] * ay + J[2][2] * az
-        if self.gyro:
-            wx, wy, wz = omega
-            hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
-            hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
-            hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
-            tx += wy * hz - wz * hy
-            ty += wz * hx - wx * hz
-            tz += wx * hy - wy * hx
-        return tx, ty, tz
+        return torque_for_angular_acceleration(self.J, out, omega, self.gyro)
 
     def linear_controller(self, axis: int):
         """The continuous-time equivalent C(s) = kp + ki/s + kd s/(tau_d s + 1) of ``axis`` (python-control)."""

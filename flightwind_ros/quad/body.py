@@ -28,6 +28,27 @@ def rigid_body_derivative(v_world, q, omega_body, force_world, torque_body, mass
     return np.asarray(v_world, float), v_dot, quat_derivative(q, omega_body), w_dot
 
 
+def torque_for_angular_acceleration(J, alpha, omega, gyroscopic: bool = True) -> tuple[float, float, float]:
+    """Body torque (N·m, FLU) that gives angular acceleration ``alpha`` (rad/s²) at body rate ``omega``.
+
+    Euler's equation solved for the torque: τ = J α + ω × J ω (the gyroscopic term only when asked).
+    ``J`` is a 3×3 nested sequence (kg·m²); plain floats, for the controllers' inner loops.
+    """
+    ax, ay, az = alpha
+    tx = J[0][0] * ax + J[0][1] * ay + J[0][2] * az
+    ty = J[1][0] * ax + J[1][1] * ay + J[1][2] * az
+    tz = J[2][0] * ax + J[2][1] * ay + J[2][2] * az
+    if gyroscopic:
+        wx, wy, wz = omega
+        hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
+        hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
+        hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
+        tx += wy * hz - wz * hy
+        ty += wz * hx - wx * hz
+        tz += wx * hy - wy * hx
+    return tx, ty, tz
+
+
 def kinetic_energy_j(mass, inertia, v_world, omega_body) -> float:
     """Translational + rotational kinetic energy (J)."""
     v = np.asarray(v_world, float)

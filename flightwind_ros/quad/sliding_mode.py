@@ -22,6 +22,7 @@ from typing import Mapping
 
 from flightwind_ros.core.params import Param
 from flightwind_ros.quad.attitude_pid import quaternion_error
+from flightwind_ros.quad.body import torque_for_angular_acceleration
 
 SLIDING_MODE_PARAMS = [
     Param("sliding_mode.lambda_1_s", [5.0, 5.0, 2.0], "surface slope lambda per axis", "1/s", length=3,
@@ -95,17 +96,4 @@ class SlidingModeAttitude:
             out[i] = u
         self.surface = tuple(surf)
         self.saturated = sat_any
-        J = self.J
-        ax, ay, az = out
-        tx = J[0][0] * ax + J[0][1] * ay + J[0][2] * az
-        ty = J[1][0] * ax + J[1][1] * ay + J[1][2] * az
-        tz = J[2][0] * ax + J[2][1] * ay + J[2][2] * az
-        if self.gyro:
-            wx, wy, wz = omega
-            hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
-            hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
-            hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
-            tx += wy * hz - wz * hy
-            ty += wz * hx - wx * hz
-            tz += wx * hy - wy * hx
-        return tx, ty, tz
+        return torque_for_angular_acceleration(self.J, out, omega, self.gyro)
