@@ -33,26 +33,28 @@ def _open(bag: Path, repair: bool):
     return AnyReader([bag], default_typestore=_typestore())
 
 
-def read_messages(bag: str | os.PathLike, topics: Iterable[str] | None = None,
-                  repair: bool = True) -> Iterator[tuple[str, int, object]]:
-    """Yield ``(topic, log_time_ns, decoded message)`` of ``topics`` (all when None)."""
+def _records(bag: str | os.PathLike, topics: Iterable[str] | None, repair: bool):
+    """Yield ``(reader, connection, log_time_ns, raw CDR)`` of ``topics`` (all when None)."""
     reader = _open(Path(bag), repair)
     with reader:
         wanted = set(topics) if topics is not None else None
         conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
         for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, t_ns, reader.deserialize(raw, conn.msgtype)
+            yield reader, conn, t_ns, raw
+
+
+def read_messages(bag: str | os.PathLike, topics: Iterable[str] | None = None,
+                  repair: bool = True) -> Iterator[tuple[str, int, object]]:
+    """Yield ``(topic, log_time_ns, decoded message)`` of ``topics`` (all when None)."""
+    for reader, conn, t_ns, raw in _records(bag, topics, repair):
+        yield conn.topic, t_ns, reader.deserialize(raw, conn.msgtype)
 
 
 def read_raw(bag: str | os.PathLike, topics: Iterable[str] | None = None,
              repair: bool = True) -> Iterator[tuple[str, int, bytes]]:
     """Yield ``(topic, log_time_ns, CDR bytes)``: for exact comparisons of message data."""
-    reader = _open(Path(bag), repair)
-    with reader:
-        wanted = set(topics) if topics is not None else None
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, t_ns, bytes(raw)
+    for _reader, conn, t_ns, raw in _records(bag, topics, repair):
+        yield conn.topic, t_ns, bytes(raw)
 
 
 def messages_by_topic(bag: str | os.PathLike, topics: Iterable[str] | None = None) -> dict[str, list]:

@@ -273,6 +273,16 @@ class BEMResult:
         return out
 
 
+def _convergence_message(n_bad: int, wind_m_s, omega_rad_s) -> str:
+    """The result's convergence message (the same text from both backends)."""
+    if n_bad == 0:
+        return "converged"
+    if wind_m_s <= 0 or omega_rad_s < 0:
+        return (f"{n_bad} elements have no windmill-state BEM solution (wind {wind_m_s} m/s, "
+                f"omega {omega_rad_s} rad/s): loads at undisturbed inflow, no induction")
+    return f"{n_bad} elements found no bracketed root: loads at undisturbed inflow"
+
+
 class BladeElementMomentum:
     """Steady BEM rotor (see module docstring for formulation and API)."""
 
@@ -601,13 +611,7 @@ class BladeElementMomentum:
         m = self.solve_many(wind_m_s, omega_rad_s, pitch_rad, yaw_rad)
         el = m["elements"]
         n_bad = int(m["n_unconverged"][0])
-        if n_bad == 0:
-            msg = "converged"
-        elif wind_m_s <= 0 or omega_rad_s < 0:
-            msg = (f"{n_bad} elements have no windmill-state BEM solution (wind {wind_m_s} m/s, "
-                   f"omega {omega_rad_s} rad/s): loads at undisturbed inflow, no induction")
-        else:
-            msg = f"{n_bad} elements found no bracketed root: loads at undisturbed inflow"
+        msg = _convergence_message(n_bad, wind_m_s, omega_rad_s)
         return BEMResult(
             wind_m_s=float(wind_m_s), omega_rad_s=float(omega_rad_s), pitch_rad=float(pitch_rad),
             yaw_rad=float(yaw_rad), power_w=float(m["power_w"][0]), thrust_n=float(m["thrust_n"][0]),
@@ -645,13 +649,7 @@ class BladeElementMomentum:
         else:
             cp = ct = cq = math.nan
             tsr = math.inf
-        if n_bad == 0:
-            msg = "converged"
-        elif wind <= 0 or omega < 0:
-            msg = (f"{n_bad} elements have no windmill-state BEM solution (wind {wind_m_s} m/s, "
-                   f"omega {omega_rad_s} rad/s): loads at undisturbed inflow, no induction")
-        else:
-            msg = f"{n_bad} elements found no bracketed root: loads at undisturbed inflow"
+        msg = _convergence_message(n_bad, wind_m_s, omega_rad_s)
         o = out.reshape(kern.N_OUT, n_s, n_e)
         return BEMResult(
             wind_m_s=wind, omega_rad_s=omega, pitch_rad=pitch, yaw_rad=yaw, power_w=power, thrust_n=thrust,
