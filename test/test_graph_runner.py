@@ -88,6 +88,9 @@ def test_runaway_real_time_node_demotes_itself():
             "from flightwind_ros.nodes.node_base import StopFlag\n"
             "StopFlag().install()\n"
             "print('ready', flush=True)\n"
+            "t0 = time.monotonic()\n"
+            "while os.sched_getscheduler(0) == os.SCHED_OTHER and time.monotonic() - t0 < 10: time.sleep(0.001)\n"
+            "print('applied', os.sched_getscheduler(0), flush=True)\n"
             "t = time.process_time()\n"
             "while time.process_time() - t < 1.5 and os.sched_getscheduler(0) != os.SCHED_OTHER: pass\n"
             "print('policy', os.sched_getscheduler(0), flush=True)\n")
@@ -97,10 +100,14 @@ def test_runaway_real_time_node_demotes_itself():
         applied = Scheduling("fifo", 5).apply(p.pid)
         if "not permitted" in applied:
             pytest.skip(applied)
-        out, err = p.communicate(timeout=60)
+        p.wait(timeout=60)
+        # read through the same buffered pipes as the readline above (communicate() would bypass the
+        # buffer and lose lines that arrived together with 'ready'); the output is a few lines only
+        out, err = p.stdout.read(), p.stderr.read()
     finally:
         if p.poll() is None:
             p.kill()
     assert p.returncode == 0
-    assert out.strip() == f"policy {os.SCHED_OTHER}"          # demoted before its 1.5 s of CPU were up
+    assert out.split("\n")[:2] == [f"applied {os.SCHED_FIFO}",   # the child spun at real-time priority
+                                    f"policy {os.SCHED_OTHER}"]   # and was demoted before 1.5 s of CPU
     assert "real-time CPU budget exceeded" in err
