@@ -24,6 +24,7 @@ NODES = [
     "bag_replay",
     "mavlink_bridge",
     "plc_bridge",
+    "fault_injector",
 ]
 
 

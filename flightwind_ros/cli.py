@@ -13,15 +13,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import logging
 import sys
-from typing import Any, Callable
-
-import numpy as np
+from typing import Callable
 
 from flightwind_ros import __version__
 from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.jsonio import to_json
 from flightwind_ros.core.params import ConfigError
 
 COMMAND_MODULES = [
@@ -39,6 +37,7 @@ COMMAND_MODULES = [
     "flightwind_ros.station.app",           # flightwind station (live web page, tuning, Foxglove)
     "flightwind_ros.turbine.calibration_cli",  # flightwind calibrate turbine (fit to measured power curve)
     "flightwind_ros.quad.optimize_cli",     # flightwind optimize quad (LQR weights under landing constraints)
+    "flightwind_ros.faults_cli",            # flightwind faults list (the fault catalogue of each system)
 ]
 
 GROUPS = {
@@ -55,25 +54,6 @@ def add_json_flag(parser: argparse.ArgumentParser) -> None:
                         help="print one JSON object on stdout instead of text (logs stay on stderr)")
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
-
-
-def to_json(obj: Any, **kw) -> str:
-    """JSON text of ``obj`` with numpy values and non-finite floats (-> null) handled."""
-    return json.dumps(_jsonable(obj), **kw)
-
-
 def emit(args: argparse.Namespace, result: dict, text: str | Callable[[dict], str]) -> None:
     """Print ``result`` as JSON when ``args.json`` is set, else ``text`` (a string or a formatter)."""
     if getattr(args, "json", False):
@@ -81,6 +61,16 @@ def emit(args: argparse.Namespace, result: dict, text: str | Callable[[dict], st
     else:
         sys.stdout.write((text(result) if callable(text) else text).rstrip("\n") + "\n")
     sys.stdout.flush()
+
+
+def command_group(sub, groups: dict, name: str, help_text: str, description: str | None = None):
+    """A ``flightwind NAME SYSTEM ...`` command (``sim quad``, ``optimize quad``): its SYSTEM sub-parsers,
+    created once and kept in ``groups``; the bare command prints its help and exits 2."""
+    if name not in groups:
+        gp = sub.add_parser(name, help=help_text, description=description or help_text)
+        groups[name] = gp.add_subparsers(dest="target", metavar="SYSTEM")
+        gp.set_defaults(func=lambda a, _gp=gp: (_gp.print_help(), 2)[1])
+    return groups[name]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,9 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     groups = {}
     for name, help_text in GROUPS.items():
-        gp = sub.add_parser(name, help=help_text, description=help_text)
-        groups[name] = gp.add_subparsers(dest="target", metavar="SYSTEM")
-        gp.set_defaults(func=lambda a, _gp=gp: (_gp.print_help(), 2)[1])
+        command_group(sub, groups, name, help_text)
     demo = sub.add_parser("demo", help="the main job: default scenario, recorded to a bag, with its report",
                           description="Run the default scenario (recorded to a bag) and write its report.")
     demo.add_argument("--out", default=None,

@@ -220,3 +220,17 @@ def test_tune_grid_prints_a_verdict_per_loop(capsys):
     out = capsys.readouterr().out
     assert out.count("PASS") >= 3 and "FAIL" not in out
     assert "natural-flux" in out and "not the current-loop margin" in out
+
+
+@pytest.mark.parametrize("sample_rate_hz", [2000.0, 4000.0])
+@pytest.mark.parametrize("bandwidth_hz", [20.0, 150.0, 400.0, 600.0])   # 400/600 Hz at 2 kHz: unstable loops
+def test_sampled_loop_figures_equal_python_control(gi, bandwidth_hz, sample_rate_hz):
+    """GridInterface checks its RSC loop with ``sampled_current_loop_figures`` (the exact frequency response in
+    numpy, so the grid_interface node starts without importing python-control): the same figures as
+    python-control's margin / bandwidth of ``current_loop_discrete``, stable and unstable designs alike."""
+    for l_pu, r_pu in ((gi.lr_transient, gi.p.rr), (gi.lf, gi.rf)):
+        gains = conv.imc_current_pi(bandwidth_hz, l_pu, r_pu, gi.p.omega_b)
+        ts = 1.0 / sample_rate_hz
+        ref = conv.loop_figures(*conv.current_loop_discrete(l_pu, r_pu, gi.p.omega_b, gains, ts))
+        ours = conv.sampled_current_loop_figures(l_pu, r_pu, gi.p.omega_b, gains, ts)
+        assert ours == pytest.approx(ref, rel=1e-6, abs=1e-9)

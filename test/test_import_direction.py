@@ -64,14 +64,9 @@ def _is_module(name: str) -> bool:
     return p.with_suffix(".py").is_file() or (p / "__init__.py").is_file()
 
 
-#: upward imports that exist and are to be removed by the owners of those files (model code that borrows a
-#: CLI helper: ``to_json`` belongs in core, the analytic hover endurance in a quad model); listed here so
-#: that no new one can appear, and so that this list must shrink when one goes (see the last test)
-KNOWN_UPWARD = {
-    ("flightwind_ros.quad.sim", "flightwind_ros.cli"),
-    ("flightwind_ros.quad.sim", "flightwind_ros.quad.plant_cli"),
-    ("flightwind_ros.turbine.sim", "flightwind_ros.cli"),
-}
+#: upward imports that exist and are to be removed by the owners of those files; listed here so that no new one
+#: can appear, and so that this list must shrink when one goes (see the last test)
+KNOWN_UPWARD: set[tuple[str, str]] = set()
 
 
 def upward_imports() -> dict[tuple[str, str], str]:

@@ -541,3 +541,26 @@ def test_side_by_side_study_writes_bags_and_compare(tmp_path):
     for key, head in (("turbine.power_elec_w.mean", "power_elec_mean_w"),
                       ("turbine.tower_base_del_nm", "tower_base_del_nm")):
         assert m[key]["values"] == pytest.approx([res["runs"][c][head] for c in ("baseline", "rosco")], rel=1e-9)
+
+
+@needs_rosco
+def test_rosco_steady_cli_schedule_option(monkeypatch, capsys):
+    """`flightwind rosco steady --schedule baseline` hands the schedule to ROSCO's parameters (and only ROSCO's);
+    an unknown schedule is refused by the parser."""
+    from flightwind_ros import cli
+    from flightwind_ros.turbine import controller_study, sim
+
+    seen = []
+
+    def fake_power_curve(params, table, winds, settle_s, average_s, **kw):
+        seen.append((params["controller.type"], params["controller.rosco.schedule"]))
+        return [{"wind_m_s": v, "rotor_rpm": 12.1, "pitch_deg": 8.5, "power_elec_w": 5e6} for v in winds], None
+
+    monkeypatch.setattr(sim, "power_curve", fake_power_curve)
+    monkeypatch.setattr(sim, "load_rotor", lambda params: (type("R", (), {"radius_m": 63.0, "rho": 1.225})(), None))
+    assert cli.main(["rosco", "steady", "--winds", "14", "--schedule", "baseline", "--json"]) == 0
+    assert seen == [("baseline", "rosco"), ("rosco", "baseline")]
+    assert '"rosco_schedule": "baseline"' in capsys.readouterr().out
+    assert controller_study.steady_comparison.__defaults__[-1] == "rosco"
+    with pytest.raises(SystemExit):
+        cli.main(["rosco", "steady", "--schedule", "fast"])

@@ -7,37 +7,19 @@ tower acceleration and measured power, are off), so both runs must agree to ROSC
 """
 import numpy as np
 import pytest
-import yaml
+from turbine_graph_pair import graph_and_batch
 
-from flightwind_ros.core.paths import config_path
 from flightwind_ros.turbine.rosco import rosco_available
 
 pytestmark = pytest.mark.skipif(not rosco_available(), reason="ROSCO not installed (pip install --no-deps rosco)")
 
 
 def test_rosco_node_in_lockstep_graph_matches_batch(tmp_path):
-    from flightwind_ros.bag.reader import messages_by_topic
-    from flightwind_ros.core.params import read_yaml
-    from flightwind_ros.graph.runner import run_graph
-    from flightwind_ros.graph.scenario import deep_merge, load_graph_scenario
-    from flightwind_ros.turbine.scenario import load_scenario
-    from flightwind_ros.turbine.sim import run_scenario
-
     duration = 3.0
     over = {"scenario": {"record_every": 1}}
-    src = config_path("scenarios", "turbine_rosco_turbulent.yaml")
-    g = tmp_path / "graph.yaml"
-    g.write_text(yaml.safe_dump({"graph": {"name": "rosco"}, "turbine": {"scenario": str(src), "overrides": over},
-                                 "nodes": {k: {} for k in ("bag_recorder", "wind_field", "turbine_plant",
-                                                           "turbine_controller", "grid_interface")}}))
-    res = run_graph(load_graph_scenario(g, duration), tmp_path / "run", lockstep=True, echo_logs=False)
-    assert res.ok, res.reason
-    doc = deep_merge(read_yaml(src), over)
-    doc["scenario"]["turbine_file"] = str(config_path("turbines", "nrel5mw", "turbine.yaml"))
-    s = tmp_path / "batch.yaml"
-    s.write_text(yaml.safe_dump(doc))
-    batch = run_scenario(load_scenario(s), duration)["_series"]
-    m = messages_by_topic(res.bag, ["/turbine/shaft", "/turbine/generator_command", "/turbine/pitch_command"])
+    res, batch, m = graph_and_batch(tmp_path, "turbine_rosco_turbulent.yaml", over, duration,
+                                    ["/turbine/shaft", "/turbine/generator_command", "/turbine/pitch_command"],
+                                    "rosco")
     w = np.array([x.velocity[0] for _, x in m["/turbine/shaft"]])
     tq = np.array([x.effort[0] for _, x in m["/turbine/generator_command"]])
     pc = np.array([x.position[0] for _, x in m["/turbine/pitch_command"]])

@@ -207,3 +207,301 @@ def test_lockstep_pump_serves_parameter_services(ros):
         executor.shutdown()
         client_node.destroy_node()
         node.destroy_node()
+
+
+# ---------------------------------------------------------------- live gains and commands through the services
+class ParamProbe:
+    """A client node that sets and reads a node's parameters through its standard services (as the station)."""
+
+    def __init__(self, ctx, target):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.node = rclpy.create_node("probe", context=ctx)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(target)
+        self.fqn = target.get_fully_qualified_name()
+
+    def _call(self, srv, kind, request):
+        cli = self.node.create_client(srv, f"{self.fqn}/{kind}_parameters")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(request)
+        self.ex.spin_until_future_complete(fut, timeout_sec=10.0)
+        self.node.destroy_client(cli)
+        return fut.result()
+
+    def set(self, name, value):
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        return self._call(SetParameters, "set", SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()])).results[0]
+
+    def get(self, name):
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        v = parameter_value_to_python(self._call(GetParameters, "get", GetParameters.Request(names=[name])).values[0])
+        return list(v) if not isinstance(v, (bool, int, float, str)) else v
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
+def _roll_step_overshoot(att, step_rad=0.05, t_end_s=0.6) -> float:
+    """Peak overshoot (fraction) of the roll angle of a rigid axis (theta'' = commanded alpha) after a step of
+    the desired roll; the PID's angular-acceleration command (alpha_cmd) drives the axis (inertia-free gains)."""
+    import math
+
+    att.reset()
+    dt = att.dt_s
+    th = w = 0.0
+    qd = (math.cos(step_rad / 2), math.sin(step_rad / 2), 0.0, 0.0)
+    peak = 0.0
+    for _ in range(int(t_end_s / dt)):
+        att.step((math.cos(th / 2), math.sin(th / 2), 0.0, 0.0), (w, 0.0, 0.0), qd)
+        w += att.alpha_cmd[0] * dt        # semi-implicit Euler at the loop's own sample time
+        th += w * dt
+        peak = max(peak, th)
+    return peak / step_rad - 1.0
+
+
+def test_attitude_pid_gains_retune_live_and_give_the_second_order_overshoot(ros):
+    """kp, kd set through the service; the roll loop's step overshoot then matches the second-order formula
+    exp(-pi zeta / sqrt(1 - zeta^2)), zeta = kd / (2 sqrt(kp)) (derivative on the rate: no zero)."""
+    import math
+
+    from flightwind_ros.nodes.quad_controller import QuadControllerNode
+
+    def overshoot_of(kp, kd):
+        z = kd / (2.0 * math.sqrt(kp))
+        return math.exp(-math.pi * z / math.sqrt(1.0 - z * z))
+
+    node = QuadControllerNode(context=ros, autostart=False)
+    probe = ParamProbe(ros, node)
+    try:
+        att = node.ctrl.attitude
+        before = _roll_step_overshoot(att)
+        assert before == pytest.approx(overshoot_of(250.0, 20.0), abs=0.02)          # 7.6 %
+        for name, value in (("controller.attitude.kp", [400.0, 400.0, 60.0]),
+                            ("controller.attitude.ki", [0.0, 0.0, 2.0])):
+            res = probe.set(name, value)
+            assert res.successful, res.reason
+        assert probe.get("controller.attitude.kp") == [400.0, 400.0, 60.0]
+        assert list(att.kp) == [250.0, 250.0, 60.0]          # queued: applied at a step boundary only
+        node.apply_pending_parameters()
+        assert list(att.kp) == [400.0, 400.0, 60.0] and list(att.ki) == [0.0, 0.0, 2.0]
+        after = _roll_step_overshoot(att)
+        assert after == pytest.approx(overshoot_of(400.0, 20.0), abs=0.02)           # zeta 0.5: 16.3 %
+        # out of range: the schema's message; a gain that breaks the cascade's bandwidth rule: the rule's
+        for value, text in (([-1.0, 400.0, 60.0], "parameter 'controller.attitude.kp' = [-1.0, 400.0, 60.0]: "
+                             "expected list of 3 float, in [0.0, inf]"),
+                            ([40.0, 40.0, 60.0], "bandwidth rule broken")):
+            res = probe.set("controller.attitude.kp", value)
+            assert not res.successful and text in res.reason, res.reason
+        node.apply_pending_parameters()
+        assert probe.get("controller.attitude.kp") == [400.0, 400.0, 60.0] and list(att.kp) == [400.0, 400.0, 60.0]
+        assert _roll_step_overshoot(att) == pytest.approx(after, abs=1e-12)
+    finally:
+        probe.close()
+        node.destroy_node()
+
+
+@pytest.fixture(scope="module")
+def turbine_files(tmp_path_factory):
+    """Resolved parameter files of the turbine graph (NREL 5-MW, averaged DFIG/grid), its scheduled dip off."""
+    from flightwind_ros.graph.scenario import load_graph_scenario
+
+    d = tmp_path_factory.mktemp("turbine_params")
+    files = load_graph_scenario("graph_turbine.yaml", 2.0).write_param_files(d)
+    (d / "no_dip.yaml").write_text("/**:\n  ros__parameters:\n    grid:\n      dip:\n        enabled: false\n")
+    files["grid_interface"].append(str(d / "no_dip.yaml"))
+    return files
+
+
+def _turbine_node(cls, files, ctx):
+    args = ["--ros-args"]
+    for f in files:
+        args += ["--params-file", str(f)]
+    return cls(cli_args=args, autostart=False, context=ctx)
+
+
+def _capture(node) -> list:
+    """The node's publications (topic, a copy of the message: nodes refill one message per topic) from now on."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    out = []
+    node.publish = lambda topic, msg: out.append((topic, deserialize_message(serialize_message(msg), type(msg))))
+    return out
+
+
+def _shaft(w_gen_rad_s: float):
+    from sensor_msgs.msg import JointState
+
+    m = JointState()
+    m.name, m.velocity, m.effort = ["generator"], [float(w_gen_rad_s)], [0.0]
+    return m
+
+
+def test_turbine_torque_constants_retune_live(ros, turbine_files):
+    """New region-2 gain k and torque rate limit through the service: the torque command then ramps at the new
+    rate and settles on the region-2 law T = k w^2 with the new k (Jonkman et al. 2009, sec. 7.1)."""
+    from flightwind_ros.nodes.turbine_controller import TurbineControllerNode
+
+    node = _turbine_node(TurbineControllerNode, turbine_files["turbine_controller"], ros)
+    probe = ParamProbe(ros, node)
+    try:
+        node.started = True
+        out = _capture(node)
+        w = 100.0                       # rad/s HSS: inside region 2 (91.2 < w < w_trans)
+        for _ in range(1500):           # 15 s: the pitch is at fine pitch, the 0.25 Hz speed filter settled
+            node._on_shaft(_shaft(w))
+        torque = [m.effort[0] for t, m in out if t == "generator_command"]
+        assert torque[-1] == pytest.approx(2.332287 * w * w, rel=1e-4)
+        for name, value in (("controller.torque.rgn2_k_nm_per_rad2_s2", 2.0), ("controller.torque.max_rate_nm_s", 5000.0)):
+            res = probe.set(name, value)
+            assert res.successful, res.reason
+            assert probe.get(name) == value
+        res = probe.set("controller.torque.rgn2_k_nm_per_rad2_s2", -1.0)
+        assert not res.successful and "parameter 'controller.torque.rgn2_k_nm_per_rad2_s2' = -1.0" in res.reason
+        assert probe.get("controller.torque.rgn2_k_nm_per_rad2_s2") == 2.0
+        del out[:]
+        for _ in range(200):
+            node._on_shaft(_shaft(w))
+        torque = [m.effort[0] for t, m in out if t == "generator_command"]
+        steps = [a - b for a, b in zip(torque[1:], torque)]
+        assert steps[5] == pytest.approx(-5000.0 * node.ctrl.dt_s, rel=1e-9)   # the new rate limit, N·m per sample
+        assert torque[-1] == pytest.approx(2.0 * w * w, rel=1e-6)
+    finally:
+        probe.close()
+        node.destroy_node()
+
+
+def test_turbine_pitch_gains_retune_live_and_bumplessly(ros, turbine_files):
+    """A new K_P through the service: the integral term holds the present pitch (bumpless), and one sample of
+    speed error e then commands GK(theta) (K_P e + K_I I) of the DISCON law with the new K_P."""
+    import copy
+
+    from flightwind_ros.nodes.turbine_controller import TurbineControllerNode
+
+    node = _turbine_node(TurbineControllerNode, turbine_files["turbine_controller"], ros)
+    probe = ParamProbe(ros, node)
+    try:
+        node.started = True
+        out = _capture(node)
+        pitch = node.ctrl.pitch
+        w_ref = pitch.w_ref
+        theta0 = pitch.command_rad
+        assert theta0 > 0.05                          # 13 m/s: region 3, pitched
+        old = copy.deepcopy(pitch)
+        assert probe.set("controller.pitch.kp_s", 2 * 0.01882681).successful
+        res = probe.set("controller.pitch.gain_schedule_kk_deg", 0.0)
+        assert not res.successful and "controller.pitch.gain_schedule_kk_deg" in res.reason
+        res = probe.set("controller.pitch.ki", 0.0)
+        assert not res.successful and "the integral term holds the present pitch" in res.reason
+        assert probe.get("controller.pitch.kp_s") == 2 * 0.01882681
+        node.ctrl.speed_filter.reset(w_ref + 0.05)
+        node._on_shaft(_shaft(w_ref + 0.05))          # the change is applied first, then this sample
+        new_cmd = [m.position[0] for t, m in out if t == "pitch_command"][-1]
+        assert pitch.kp == 2 * 0.01882681
+        assert pitch.gain_factor(theta0) * pitch.ki * pitch.int_err == pytest.approx(
+            old.gain_factor(theta0) * old.ki * (old.int_err + 0.05 * old.dt_s), rel=1e-9)   # I term carried over
+        gk = 1.0 / (1.0 + theta0 / pitch.kk)
+        e = node.ctrl.output.gen_speed_filtered_rad_s - w_ref
+        assert new_cmd == pytest.approx(gk * (2 * 0.01882681 * e + pitch.ki * pitch.int_err), rel=1e-9)
+        old_cmd = old.step(w_ref + e)
+        assert new_cmd - old_cmd == pytest.approx(gk * 0.01882681 * e, rel=1e-6)
+    finally:
+        probe.close()
+        node.destroy_node()
+
+
+def test_grid_dip_command_shows_in_voltage_and_reactive_current(ros, turbine_files):
+    """A commanded dip to 0.2 pu for 0.3 s: the grid voltage falls, LVRT injects reactive current, and both
+    recover after it; a retained voltage above 1 pu is rejected with the schema's message."""
+    from flightwind_ros.nodes.grid_interface import GridInterfaceNode
+
+    node = _turbine_node(GridInterfaceNode, turbine_files["grid_interface"], ros)
+    probe = ParamProbe(ros, node)
+    try:
+        node.started = True
+        out = _capture(node)
+        from sensor_msgs.msg import JointState
+
+        cmd = JointState()
+        cmd.name, cmd.effort = ["generator"], [float(node.params["initial.gen_torque_nm"])]
+
+        def run(n):
+            del out[:]
+            for _ in range(n):
+                node._on_command(cmd)
+            return [dict(zip(m.name, m.position)) for t, m in out if t == "measurements"]
+        before = run(50)
+        assert min(s["v_rms_pu"] for s in before) > 0.95
+        res = probe.set("command.dip_residual_pu", 1.5)
+        assert not res.successful and "parameter 'command.dip_residual_pu' = 1.5" in res.reason
+        assert probe.set("command.dip_duration_s", 0.3).successful
+        assert probe.set("command.dip_residual_pu", 0.2).successful
+        assert probe.get("command.dip_residual_pu") == 0.2
+        during = run(30)
+        v_src = [s["v_source_pu"] for s in during]
+        assert v_src[0] == pytest.approx(0.2) and v_src[-1] == pytest.approx(1.0)   # the source: 0.3 s at 0.2 pu
+        assert min(s["v_grid_pu"] for s in during) < 0.45                          # the terminal voltage sags
+        iq0 = abs(before[-1]["i_q_pu"])
+        assert max(abs(s["i_q_pu"]) for s in during[5:25]) > iq0 + 0.3              # LVRT reactive current
+        after = run(100)
+        assert after[-1]["v_rms_pu"] > 0.95
+    finally:
+        probe.close()
+        node.destroy_node()
+
+
+def test_trajectory_preset_flies_to_its_start_then_the_preset(ros):
+    """command.preset 'circle' through the service: a rest-to-rest move to the circle's start point, then the
+    circle itself: at cruise the reference is R = 2 m from the centre at the set speed 2 m/s."""
+    import math
+
+    from flightwind_ros.nodes.trajectory import TrajectoryNode
+
+    node = TrajectoryNode(context=ros, autostart=False)
+    probe = ParamProbe(ros, node)
+    try:
+        node.start()
+        out = _capture(node)
+        period = node.period_s
+
+        def advance(n):
+            for _ in range(n):
+                node.k += 1
+                node._publish_sample()
+        advance(10)
+        res = probe.set("command.preset", "spiral")
+        assert not res.successful and "parameter 'command.preset' = 'spiral'" in res.reason
+        assert probe.set("command.move_time_s", 2.0).successful
+        assert probe.set("command.preset", "circle").successful
+        assert probe.get("command.preset") == "circle"
+        node.apply_pending_parameters()
+        del out[:]
+        k_cmd = node.k
+        advance(int(round(2.0 / period)) + int(round(8.0 / period)))
+        pts = [(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m.points[0]) for t, m in out if t == "reference"]
+        stamps = [s for s, _ in pts]
+        assert all(b - a == pytest.approx(period, abs=1e-6) for a, b in zip(stamps, stamps[1:]))   # no jump in time
+
+        def pv(pt):
+            tr, v = pt.transforms[0].translation, pt.velocities[0].linear
+            return (tr.x, tr.y, tr.z), (v.x, v.y, v.z)
+        n_move = int(round(2.0 / period))
+        p_start, v_start = pv(pts[n_move - 1][1])
+        assert p_start == pytest.approx((2.0, 0.0, 1.5), abs=1e-9) and v_start == pytest.approx((0.0, 0.0, 0.0),
+                                                                                                abs=1e-9)
+        assert node.traj.name == "circle" and node._traj_k0 == k_cmd + n_move
+        for i in range(n_move + int(round(3.0 / period)), len(pts), 50):   # cruise: after the 2 s speed ramp
+            p, v = pv(pts[i][1])
+            assert math.hypot(p[0], p[1]) == pytest.approx(2.0, abs=2e-3) and p[2] == pytest.approx(1.5)
+            assert math.hypot(v[0], v[1]) == pytest.approx(2.0, abs=5e-3)
+    finally:
+        probe.close()
+        node.destroy_node()

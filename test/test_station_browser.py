@@ -107,13 +107,17 @@ def station(tmp_path_factory, artefacts):
 
 @pytest.fixture(scope="module")
 def ros(station):
-    """This test's own rclpy node on the station's domain (parameter readback, odometry)."""
+    """This test's own rclpy node on the station's domain (parameter readback, odometry, estimate, reference),
+    spun in a thread of its own for the whole module, so its subscriptions keep up with the graph."""
+    import threading
+
     os.environ["ROS_DOMAIN_ID"] = station["env"]["ROS_DOMAIN_ID"]
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -123,7 +127,10 @@ def ros(station):
     from collections import deque
 
     odom = {}
-    estimate: deque = deque(maxlen=20000)     # (t, p) of /quad/estimate: the state the controller flies on
+    estimate: deque = deque(maxlen=60000)     # (t, p) of /quad/estimate: the state the controller flies on
+    reference: dict = {}                      # t -> p_ref of /quad/reference
+    # reliable and deep (the graph's publishers are reliable): no sample lost to a briefly busy probe
+    every = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
     def stamp(m):
         return round(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, 4)
@@ -136,8 +143,22 @@ def ros(station):
         p = m.pose.pose.position
         estimate.append((stamp(m), (p.x, p.y, p.z)))
 
+    def on_reference(m):
+        tr = m.points[0].transforms[0].translation
+        if len(reference) > 100_000:
+            reference.clear()
+        reference[stamp(m)] = (tr.x, tr.y, tr.z)
+
     node.create_subscription(Odometry, "/quad/odometry", on_odom, qos_profile_sensor_data)
-    node.create_subscription(Odometry, "/quad/estimate", on_estimate, qos_profile_sensor_data)
+    node.create_subscription(Odometry, "/quad/estimate", on_estimate, every)
+    node.create_subscription(MultiDOFJointTrajectory, "/quad/reference", on_reference, every)
+    stop = threading.Event()
+
+    def spin_forever():
+        while not stop.is_set() and ctx.ok():
+            ex.spin_once(timeout_sec=0.05)
+    thread = threading.Thread(target=spin_forever, name="probe-spin", daemon=True)
+    thread.start()
 
     def get_param(fqn: str, name: str):
         from rcl_interfaces.srv import GetParameters
@@ -146,15 +167,15 @@ def ros(station):
         cli = node.create_client(GetParameters, f"{fqn}/get_parameters")
         assert cli.wait_for_service(timeout_sec=30.0)
         fut = cli.call_async(GetParameters.Request(names=[name]))
-        ex.spin_until_future_complete(fut, timeout_sec=30.0)
+        wait_until(fut.done, 30.0, f"{fqn} to answer", 0.02)
         node.destroy_client(cli)
         return parameter_value_to_python(fut.result().values[0])
 
-    def spin(seconds: float):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-    yield {"get": get_param, "odom": odom, "estimate": estimate, "spin": spin}
+    def spin(seconds: float):   # the thread spins: just let the subscriptions catch up
+        time.sleep(seconds)
+    yield {"get": get_param, "odom": odom, "estimate": estimate, "reference": reference, "spin": spin}
+    stop.set()
+    thread.join(5.0)
     ex.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
@@ -211,7 +232,8 @@ def apply(pg, key: str, text: str, expect: str, timeout_s: float = 60.0) -> str:
                       f"'{expect}' for {key}")
 
 
-def test_page_loads_and_plots_advance_with_simulated_time(page, artefacts):
+def test_page_loads_and_plots_advance_with_simulated_time(page, artefacts, ros):
+    # (ros: the probe subscribes from the start, so the motion test below has the whole flight)
     wait_until(lambda: sim_time(page) > 2.0, 240, "simulated time on the page")
     tab(page, "quadrotor")
     t1 = sim_time(page)
@@ -227,7 +249,7 @@ def test_page_loads_and_plots_advance_with_simulated_time(page, artefacts):
     check_not_blank(artefacts / "station_turbine.png")
     tab(page, "topics")
     rows = wait_until(lambda: page.inner_text('[data-testid="topic-table"]') if "/quad/imu" in page.inner_text(
-        '[data-testid="topic-table"]') else None, 30, "the topic table")
+        '[data-testid="topic-table"]') else None, 90, "the topic table")
     assert "/turbine/shaft" in rows and "/clock" in rows
     tab(page, "3-d")
     page.wait_for_timeout(1500)
@@ -243,40 +265,66 @@ def tracking_error_rms(pg, t_from: float) -> float:
     return (sum(v * v for v in pts) / len(pts)) ** 0.5
 
 
-def estimator_error_m(ros) -> float | None:
-    """|odometry - estimate| at the newest odometry stamp (the truth against the state the controller uses);
-    None when the test's own subscriptions hold no estimate within 10 ms of that stamp (they are best effort
-    and spun only between the test's steps, so on a busy machine they can lag the graph)."""
+def flown_error_rms(ros, t_from: float, t_to: float) -> float:
+    """RMS of |estimate - reference| over [t_from, t_to] (simulated s): the position loop's tracking of the state
+    it flies on, paired on equal stamps. The truth (odometry) differs from it by the estimator's error (the
+    GPS's slowly varying, correlated error: tens of cm for some seeds), which no position gain changes."""
     import math
 
-    ros["spin"](1.0)
-    t, p = ros["odom"]["t"], ros["odom"]["p"]
-    near = [(abs(te - t), pe) for te, pe in list(ros["estimate"]) if abs(te - t) <= 0.01]
-    return math.dist(p, min(near)[1]) if near else None
+    ref = ros["reference"]
+    pairs = [math.dist(p, ref[t]) for t, p in list(ros["estimate"]) if t_from <= t <= t_to and t in ref]
+    assert len(pairs) > 150, f"{len(pairs)} estimate samples paired with a reference in [{t_from}, {t_to}] s"
+    return math.sqrt(sum(e * e for e in pairs) / len(pairs))
+
+
+def newest_estimate_s(ros) -> float:
+    return ros["estimate"][-1][0] if ros["estimate"] else -1.0
+
+
+#: the default graph's figure-8 (quad_figure8.yaml) is over by then (2 laps of 8 s, 2 s ramps): the reference holds
+FIGURE8_END_S = 18.5
+
+
+def move_error_rms(ros, page, offset_m: tuple, duration_s: float = 2.0) -> float:
+    """Command a rest-to-rest move by ``offset_m`` from the held reference point (the page's target entry) and
+    return the RMS tracking error (estimate vs reference) from the move's start to 1 s after its end."""
+    import math
+
+    t_cmd = newest_estimate_s(ros)
+    hold = ros["reference"][max(ros["reference"])]
+    target = [h + d for h, d in zip(hold, offset_m)]
+    apply(page, "target", ", ".join(f"{x:.6f}" for x in target), "node reads back")
+
+    def started():
+        moved = [t for t, p in list(ros["reference"].items()) if t > t_cmd and math.dist(p, hold) > 1e-6]
+        return min(moved) if moved else None
+    t0 = wait_until(started, 120, "the move to start")
+    wait_until(lambda: newest_estimate_s(ros) > t0 + duration_s + 1.0, 120, "the move and 1 s of hold")
+    assert math.dist(ros["reference"][max(ros["reference"])], target) < 1e-6
+    return flown_error_rms(ros, t0, t0 + duration_s + 1.0)
 
 
 def test_position_weight_changes_the_gain_and_the_motion(page, ros):
+    """The same 1.5 m rest-to-rest move in x (2 s, minimum jerk) there and back, before and after the weight
+    change: the softer position loop tracks the move worse (the reference's feed-forward is the same)."""
     before = ros["get"]("/quad/quad_controller", "controller.position.q_position")
     assert list(before) == [25.0, 25.0, 1000.0]
-    wait_until(lambda: sim_time(page) > 4.0, 240, "4 s of flight")
-    err_before = tracking_error_rms(page, sim_time(page) - 4.0)
+    wait_until(lambda: newest_estimate_s(ros) > FIGURE8_END_S, 600, "the figure-8 to end")
+    assert apply(page, "move_time", "2", "node reads back")
+    err_before = move_error_rms(ros, page, (1.5, 0.0, 0.0))
     msg = apply(page, "q_position", "4, 4, 1000", "node reads back")
     assert "[4.0, 4.0, 1000.0]" in msg
     assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == [4.0, 4.0, 1000.0]
-    t_change = sim_time(page)
+    t_change = newest_estimate_s(ros)
     # the gain the controller runs with, from its status line: kp of x falls from 7.04 to 5.00 (LQR design)
     tab(page, "topics")
     wait_until(lambda: "4.997" in page.inner_text('[data-testid="status-table"]'), 60, "the new gain in the status")
-    wait_until(lambda: sim_time(page) > t_change + 4.0, 120, "4 s of motion with the new gain")
-    err_after = tracking_error_rms(page, t_change + 0.5)
-    est_err = estimator_error_m(ros)
-    if est_err is None:
-        pytest.skip("no estimate sample next to the newest odometry sample to judge the estimator by")
-    if est_err > 0.3:
-        pytest.skip(f"the graph's estimator is {est_err:.2f} m off the truth: its error, not the position loop, "
-                    "dominates the tracking error (flightwind sim quad shows the same estimator_error)")
-    # a softer position loop (kp 7.04 -> 5.00 1/s^2) follows the figure-8 worse
+    err_after = move_error_rms(ros, page, (-1.5, 0.0, 0.0))
+    print(f"tracking error (estimate vs reference) of a 1.5 m, 2 s move: {err_before:.4f} m with the default "
+          f"weights, {err_after:.4f} m with the softer loop")
+    # a softer position loop (kp 7.04 -> 5.00 1/s^2) follows the move worse
     assert err_after > 1.1 * err_before, (err_before, err_after)
+    tracking_error_rms(page, t_change)   # the page's own error plot carries the run too
 
 
 def test_out_of_range_weight_shows_the_schema_message_and_changes_nothing(page, ros):
@@ -331,6 +379,60 @@ def test_turbine_gust_shows_in_wind_and_power(page):
     mean0 = sum(wind0) / len(wind0)
     assert min(wind) < mean0 - 4.0, (mean0, min(wind))        # the 1-cosine dip of 5 m/s at its middle
     assert min(power) < 0.8 * min(power0), (min(power0), min(power))   # below rated: the power falls
+
+
+def test_tuning_tab_groups_the_nodes_and_retunes_the_turbine(page, ros, artefacts):
+    """Controls grouped per node; a pitch gain set on the page reaches the turbine controller (read back through
+    its service); the page's schema check and the node's own cross check (the cascade's bandwidth rule) both
+    show their message and change nothing."""
+    tab(page, "tuning")
+    for group in ("quad-quad_controller", "quad-trajectory", "wind_field", "turbine-turbine_controller",
+                  "grid-grid_interface"):
+        assert page.is_visible(f'[data-testid="group-{group}"]'), group
+    page.screenshot(path=str(artefacts / "station_tuning.png"), full_page=True)
+    check_not_blank(artefacts / "station_tuning.png")
+    msg = apply(page, "pitch_kp", "0.03", "node reads back")
+    assert "0.03" in msg
+    assert ros["get"]("/turbine/turbine_controller", "controller.pitch.kp_s") == 0.03
+    msg = apply(page, "dip_residual", "1.5", "rejected")
+    assert "parameter 'command.dip_residual_pu' = 1.5" in msg and "in [0.0, 1.0]" in msg
+    msg = apply(page, "att_kp", "40, 40, 60", "rejected")
+    assert "bandwidth rule broken" in msg
+    assert list(ros["get"]("/quad/quad_controller", "controller.attitude.kp")) == [250.0, 250.0, 60.0]
+    assert page.console_errors == []
+
+
+@pytest.mark.slow
+def test_grid_dip_shows_in_grid_voltage_and_reactive_current(page):
+    apply(page, "dip_duration", "0.5", "node reads back")
+    apply(page, "dip_residual", "0.3", "node reads back")
+    t_cmd = sim_time(page)
+    wait_until(lambda: sim_time(page) > t_cmd + 3.0, 240, "the dip and its recovery")
+    tab(page, "turbine")
+    v_rms, i_q = fresh_series(page, "grid_v")
+    v = [x for t, x in v_rms if t > t_cmd - 1.0]
+    q = [x for t, x in i_q if t > t_cmd - 1.0]
+    assert min(v) < 0.6 and v[-1] > 0.9, v       # the source at 0.3 pu for 0.5 s, then back
+    assert max(abs(x) for x in q) > 0.3, q       # LVRT: reactive current while the voltage is low
+
+
+@pytest.mark.slow
+def test_trajectory_preset_from_the_page(page, ros):
+    """After the target test: preset 'hover' flies (move time 3 s) to the hover point and holds it there."""
+    import math
+
+    hover = list(ros["get"]("/quad/trajectory", "trajectory.start_m"))
+    tab(page, "tuning")
+    page.click('[data-testid="input-preset"]')
+    page.click('.q-menu >> text=hover')
+    page.click('[data-testid="apply-preset"]')
+    wait_until(lambda: "node reads back" in page.inner_text('[data-testid="msg-preset"]'), 60, "the preset answer")
+    assert ros["get"]("/quad/trajectory", "command.preset") == "hover"
+    t_cmd = newest_estimate_s(ros)
+    wait_until(lambda: newest_estimate_s(ros) > t_cmd + 8.0, 240, "the move and 5 s of hover")
+    t_ref = max(ros["reference"])
+    assert math.dist(ros["reference"][t_ref], hover) < 1e-6
+    assert math.dist(ros["estimate"][-1][1], hover) < 0.15
 
 
 def test_foxglove_client_lists_channels_and_decodes_messages(station):
@@ -398,7 +500,11 @@ def test_stop_ends_the_run_and_the_report_opens(page, artefacts):
         page.click('[data-testid="report-link"]')
     report = new.value
     report.wait_for_load_state()
-    assert "metrics" in report.content().lower()
+    content = report.content()
+    assert "metrics" in content.lower()
+    # the weight changed on the page during the run is on the report's timeline: time, node, old -> new
+    assert "<h2>Parameter changes</h2>" in content and "/quad/quad_controller" in content
+    assert "controller.position.q_position</td><td>[25, 25, 1000] → [4, 4, 1000]" in content
     report.screenshot(path=str(artefacts / "station_report.png"))
     check_not_blank(artefacts / "station_report.png")
 

@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 import yaml
+from turbine_graph_pair import graph_and_batch
 
 from flightwind_ros.core.params import write_ros_params
 from flightwind_ros.core.paths import config_path
@@ -170,28 +171,10 @@ def test_run_info_gives_the_analysis_rotor_radius_and_the_grid_code():
 
 def test_turbulent_unsteady_mppt_graph_reproduces_batch(tmp_path):
     """Kaimal wind, unsteady aerodynamics, MPPT torque table, ideal generator: lockstep == batch runner."""
-    from flightwind_ros.bag.reader import messages_by_topic
-    from flightwind_ros.core.params import read_yaml
-    from flightwind_ros.graph.runner import run_graph
-    from flightwind_ros.graph.scenario import deep_merge, load_graph_scenario
-    from flightwind_ros.turbine.scenario import load_scenario
-    from flightwind_ros.turbine.sim import run_scenario
-
     duration = 2.0
     over = {"scenario": {"record_every": 1, "aero_model": "unsteady", "torque_mode": "mppt_table"}}
-    src = config_path("scenarios", "turbine_turbulent.yaml")
-    g = tmp_path / "graph.yaml"
-    g.write_text(yaml.safe_dump({"graph": {"name": "turbulent"}, "turbine": {"scenario": str(src), "overrides": over},
-                                 "nodes": {k: {} for k in ("bag_recorder", "wind_field", "turbine_plant",
-                                                           "turbine_controller", "grid_interface")}}))
-    res = run_graph(load_graph_scenario(g, duration), tmp_path / "run", lockstep=True, echo_logs=False)
-    assert res.ok, res.reason
-    doc = deep_merge(read_yaml(src), over)
-    doc["scenario"]["turbine_file"] = str(config_path("turbines", "nrel5mw", "turbine.yaml"))
-    s = tmp_path / "batch.yaml"
-    s.write_text(yaml.safe_dump(doc))
-    batch = run_scenario(load_scenario(s), duration)["_series"]
-    m = messages_by_topic(res.bag, ["/turbine/shaft", "/turbine/wind", "/grid/measurements"])
+    res, batch, m = graph_and_batch(tmp_path, "turbine_turbulent.yaml", over, duration,
+                                    ["/turbine/shaft", "/turbine/wind", "/grid/measurements"], "turbulent")
     v = np.array([x.vector.x for _, x in m["/turbine/wind"]])
     w = np.array([x.velocity[0] for _, x in m["/turbine/shaft"]])
     p = np.array([dict(zip(x.name, x.position))["p_grid_w"] for _, x in m["/grid/measurements"]])

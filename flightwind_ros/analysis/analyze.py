@@ -18,8 +18,9 @@ from typing import Sequence
 import numpy as np
 
 from flightwind_ros.bag.recording_losses import losses_from_metadata, losses_row
+from flightwind_ros.core.jsonio import jsonable
 
-from . import grid_analysis, plots, quad_analysis, report, timing, turbine_analysis
+from . import fault_report, grid_analysis, parameter_changes, plots, quad_analysis, report, timing, turbine_analysis
 from .bag_reader import BagData, BagError, bag_topics, load_bag
 
 log = logging.getLogger("flightwind.analysis")
@@ -86,20 +87,6 @@ def _writing(what: Path):
             raise OutputError(f"{what}: cannot write the outputs ({exc.strerror or exc}: "
                               f"{getattr(exc, 'filename', '') or ''})") from None
     return ctx()
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items() if not str(k).startswith("_")}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _expected_missing(bag: BagData) -> list[str]:
@@ -171,6 +158,16 @@ def _analyze_loaded(bag: BagData, out_dir: Path, title: str | None, t_start: flo
         sections.append({"title": "Grid interface and LVRT", "metrics": m, "criteria": c, "figures": figs,
                          "html": grid_analysis.html(m)})
         series["grid"] = sig
+    changes_section, result["parameter_changes"] = parameter_changes.parameter_changes_section(bag, fig_dir)
+    if changes_section is not None:
+        sections.append(changes_section)
+    faults = fault_report.view_from_bag(bag)
+    if faults:
+        log.info("fault timeline and protection")
+        sec = fault_report.report_section(faults, fault_report.bag_traces(bag), fig_dir, bag.duration_s)
+        criteria += sec["criteria"]
+        sections.append(sec)
+        result["faults"] = fault_report.summary(faults)
     tim = timing.bag_timing(bag)
     result["timing"] = tim
     if tim["topics"]:
@@ -195,7 +192,7 @@ def _analyze_loaded(bag: BagData, out_dir: Path, title: str | None, t_start: flo
     result["report"] = str(out_dir / "report.html")
     result["figures"] = sorted(str(p.relative_to(out_dir)) for p in fig_dir.glob("*.png"))
     result["analysis_time_s"] = time.monotonic() - t_start
-    clean = _jsonable(result)
+    clean = jsonable(result, drop_private=True)
     (out_dir / "metrics.json").write_text(json.dumps(clean, indent=2), encoding="utf-8")
     clean["_series"] = series
     return clean
@@ -304,7 +301,7 @@ def _compare_loaded(bag_paths, bags, out_dir: Path) -> dict:
                               "differences": [lv.get(k, float("nan")) - leaves[0].get(k, float("nan"))
                                               for lv in leaves[1:]]} for k in keys},
               "reports": [r["report"] for _, r in runs], "report": str(out_dir / "compare.html")}
-    clean = _jsonable(result)
+    clean = jsonable(result, drop_private=True)
     (out_dir / "compare.json").write_text(json.dumps(clean, indent=2), encoding="utf-8")
     return clean
 

@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import sys
 import time
 import traceback
 from pathlib import Path
 
+from flightwind_ros.core.jsonio import to_json
 from flightwind_ros.core.params import ConfigError
 
 
@@ -59,24 +59,6 @@ def run_case(case: dict) -> dict:
         return {"index": case["index"], "status": "failed", "error": f"{type(err).__name__}: {msg}{where}",
                 "result": {"timing": {"wall_s": time.perf_counter() - t0}}}
 
-
-def to_json(obj, **kw) -> str:
-    """JSON text with numpy values converted and non-finite floats as null (the campaign sits below the CLI,
-    whose ``to_json`` does the same)."""
-    import numpy as np
-
-    def conv(o):
-        if isinstance(o, dict):
-            return {str(k): conv(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple, np.ndarray)):
-            return [conv(v) for v in (o.tolist() if isinstance(o, np.ndarray) else o)]
-        if isinstance(o, np.generic):
-            return conv(o.item())
-        if isinstance(o, float) and not math.isfinite(o):
-            return None
-        return o
-
-    return json.dumps(conv(obj), **kw)
 
 
 def case_path(out: Path, index: int) -> Path:

@@ -17,8 +17,9 @@ from pathlib import Path
 
 from flightwind_ros.campaign.definition import Campaign, load_campaign
 from flightwind_ros.campaign.execute import execute, load_finished, make_client, persist, prepare_out, \
-    require_extra, run_case, to_json
+    require_extra, run_case
 from flightwind_ros.campaign.generate import generate_cases
+from flightwind_ros.core.jsonio import to_json
 
 
 def run_serial(cases: list[dict], out: Path) -> None:

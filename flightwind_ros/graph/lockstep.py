@@ -195,6 +195,32 @@ class ParameterPump:
         return served
 
 
+def record_parameter_events(nodes) -> int:
+    """Hand every parameter event the composed nodes publish from now on to the recorder(s) in the process.
+
+    The event still goes out on ``/parameter_events`` (the station and any ROS tool hear it); the recorder
+    gets the same message at once, logged at the loop's simulated time, so no DDS delivery (and no backlog
+    of the start-up declarations in a subscription queue) stands between a change and its record.
+    Returns the number of recorders.
+    """
+    recorders = [n for n in nodes if callable(getattr(n, "record_parameter_event", None))
+                 and n.params.get("record_parameter_events", True)]
+    if not recorders:
+        return 0
+    for n in nodes:
+        pub = getattr(n, "_parameter_event_publisher", None)   # rclpy's own publisher of the node's events
+        if pub is None:
+            continue
+        inner = pub.publish
+
+        def publish(msg, _inner=inner):
+            _inner(msg)
+            for r in recorders:
+                r.record_parameter_event(msg)
+        pub.publish = publish
+    return len(recorders)
+
+
 def run_plan(plan_file: str) -> int:
     """Run a lockstep plan (JSON: nodes with module/class/params file, duration); return an exit code."""
     import rclpy
@@ -251,6 +277,7 @@ def run_plan(plan_file: str) -> int:
         _wait_for_matching(nodes + [clock_node], executor)
         bus = Dispatcher(nodes + [clock_node])
         pump = ParameterPump(nodes)
+        record_parameter_events(nodes)
         for n in nodes:
             n._begin()
         bus.deliver(0)   # what the nodes published on starting (initial states, the planned path)

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flightwind_ros.bag.recording_losses import read_stats_dir
-from flightwind_ros.nodes.node_base import STALL_MARK, STARTED_MARK
+from flightwind_ros.nodes.node_base import READY_MARK, STALL_MARK, STARTED_MARK
 
 from .run_status import degradation, real_time_report, status_line
 from .scenario import GraphPlan, node_class
@@ -90,6 +90,7 @@ def node_command(executable: str) -> list[str]:
 #: what a node is sent at the end, and how long it gets to exit after each signal (s)
 STOP_SEQUENCE = ((signal.SIGINT, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0))
 _WARM_UP = re.compile(r"warm-up (\d+(?:\.\d+)?) ms")
+_READY = re.compile(r"CPU (\d+(?:\.\d+)?) s, set-up (\d+(?:\.\d+)?) ms")
 
 
 class _Proc:
@@ -100,9 +101,13 @@ class _Proc:
         self.cmd = cmd
         self.tail: deque = deque(maxlen=log_tail)
         self.started = threading.Event()
-        #: monotonic instants (s): spawned, first log line, "started" line; warm-up the node reported (ms)
+        #: monotonic instants (s): spawned, first log line, "ready" line (built and warmed up, waiting at its
+        #: gate), "started" line; the CPU seconds and set-up it reported when ready; its warm-up (ms)
         self.t_spawn = time.monotonic()
         self.t_first_line: float | None = None
+        self.t_ready: float | None = None
+        self.ready_cpu_s: float | None = None
+        self.setup_ms: float | None = None
         self.t_started: float | None = None
         self.warm_up_ms: float | None = None
         #: "real time degraded" warnings the node logged (timer stalls)
@@ -122,6 +127,11 @@ class _Proc:
             self.tail.append(line)
             if self.t_first_line is None:
                 self.t_first_line = time.monotonic()
+            if READY_MARK in line:
+                self.t_ready = time.monotonic()
+                m = _READY.search(line)
+                if m:
+                    self.ready_cpu_s, self.setup_ms = float(m.group(1)), float(m.group(2))
             if STARTED_MARK in line:
                 self.t_started = time.monotonic()
                 m = _WARM_UP.search(line)
@@ -174,8 +184,10 @@ def stop_together(procs: list[_Proc], sig_timeouts=STOP_SEQUENCE) -> dict[str, i
 
 
 def startup_report(procs: list[_Proc]) -> dict:
-    """Where start-up time went: per node, seconds from the first spawn to its first log line and to its
-    "started" line, and the warm-up it reported; ``all_started_s`` = the last node's "started" line."""
+    """Where start-up time went: per node, seconds from the first spawn to its first log line, to its "ready"
+    line (built and warmed up: the rest is the wait at its gate) and to its "started" line, the CPU seconds it
+    had spent when ready (imports included), its set-up and its warm-up; ``all_started_s`` = the last node's
+    "started" line, ``all_ready_s`` the last "ready" line."""
     if not procs:
         return {}
     t0 = min(pr.t_spawn for pr in procs)
@@ -183,10 +195,14 @@ def startup_report(procs: list[_Proc]) -> dict:
     def rel(t):
         return None if t is None else round(t - t0, 3)
     nodes = {pr.name: {"spawned_s": rel(pr.t_spawn), "first_line_s": rel(pr.t_first_line),
-                       "started_s": rel(pr.t_started), "warm_up_s": None if pr.warm_up_ms is None
-                       else pr.warm_up_ms * 1e-3} for pr in procs}
+                       "ready_s": rel(pr.t_ready), "started_s": rel(pr.t_started),
+                       "cpu_at_ready_s": pr.ready_cpu_s,
+                       "set_up_s": None if pr.setup_ms is None else pr.setup_ms * 1e-3,
+                       "warm_up_s": None if pr.warm_up_ms is None else pr.warm_up_ms * 1e-3} for pr in procs}
     started = [pr.t_started for pr in procs if pr.t_started is not None]
-    return {"all_started_s": rel(max(started)) if started else None, "nodes": nodes}
+    ready = [pr.t_ready for pr in procs if pr.t_ready is not None]
+    return {"all_started_s": rel(max(started)) if started else None,
+            "all_ready_s": rel(max(ready)) if ready else None, "nodes": nodes}
 
 
 def _describe_exit(rc: int) -> str:

@@ -21,6 +21,11 @@ core scenario (vehicle, controller, trajectory, wind, turbine files, seed) by
 :data:`RESOLVERS`, then ``params`` are applied on top, validated against the node's
 schema, and written (floats as floats) into the run folder; ``params_file`` replaces
 the resolution entirely (the file is passed through as given).
+
+Faults: every node whose schema has the ``faults`` parameter (``nodes/fault_hooks.py``) gets the core
+scenario's ``faults:`` schedule of its system (a list can also be given in ``overrides``); when a system
+declares any, the plan gets a ``fault_injector`` node (schedule and state topics, injection on demand),
+unless the file lists one itself (list it to inject on demand into a run without declared faults).
 """
 from __future__ import annotations
 
@@ -34,13 +39,15 @@ from typing import Any, Callable, Mapping
 
 from flightwind_ros.core.params import ConfigError, flatten, read_yaml, write_ros_params
 from flightwind_ros.core.paths import config_path, resolve
+from flightwind_ros.core.faults import FaultSchedule
+from flightwind_ros.nodes.fault_hooks import FAULTS_PARAM, node_fault_system, schedules_json
 
 OUR_NODES = {
     "trajectory": "TrajectoryNode", "quad_controller": "QuadControllerNode", "quad_plant": "QuadPlantNode",
     "quad_sensors": "QuadSensorsNode", "wind_field": "WindFieldNode", "turbine_plant": "TurbinePlantNode",
     "turbine_controller": "TurbineControllerNode", "grid_interface": "GridInterfaceNode",
     "bag_recorder": "BagRecorder", "mavlink_bridge": "MavlinkBridgeNode",
-    "plc_bridge": "PlcBridgeNode",
+    "plc_bridge": "PlcBridgeNode", "fault_injector": "FaultInjectorNode",
 }
 
 #: Rates of the graph (msg_docs/README.md has the budget): the core scenario's rates are replaced by
@@ -176,6 +183,25 @@ class Context:
                                                        getattr(self, "run_duration_s", None))
         return self._turbine
 
+    def fault_schedules(self) -> dict:
+        """System -> its :class:`~flightwind_ros.core.faults.FaultSchedule` (the core scenario's ``faults:``
+        list, validated by the system's loader; empty when it declares none)."""
+        out = {}
+        if self.quad_doc is not None:
+            out["quad"] = getattr(self.quad, "faults", None) or FaultSchedule((), "quad")
+        if self.turbine_doc is not None:
+            out["turbine"] = getattr(self.turbine(), "faults", None) or FaultSchedule((), "turbine")
+        return out
+
+    def node_faults(self, cls) -> str:
+        """The ``faults`` parameter of a node of class ``cls``: its system's schedule JSON, or the combined
+        ``{"quad": ..., "turbine": ...}`` document for a node of both systems (``fault_injector``)."""
+        schedules = self.fault_schedules()
+        system = node_fault_system(cls)
+        if system is None:
+            return schedules_json(schedules)
+        return schedules[system].to_json() if system in schedules else ""
+
     def quad_vehicle(self) -> dict:
         from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
@@ -282,6 +308,28 @@ def _turbine(name: str) -> Callable[[Context], dict]:
     return f
 
 
+def check_quad_controller(params: dict, source: str) -> None:
+    """The cascade's bandwidth rule (``quad.controller.check_bandwidth_rule``: python-control, about 1 CPU s),
+    checked once here, in the runner's process, instead of in the node at every start (where it cost the
+    whole graph's start-up a CPU second). A broken rule fails the run before any process starts, with the
+    same message, naming the node's parameter; the node is told it was checked (``check_bandwidth: false``).
+    """
+    if not params.get("check_bandwidth", True):
+        return
+    from flightwind_ros.core.params import subtree
+    from flightwind_ros.quad.controller import check_bandwidth_rule
+    from flightwind_ros.quad.vehicle import Vehicle
+
+    try:
+        check_bandwidth_rule(subtree(params, "controller"), Vehicle.from_flat(subtree(params, "vehicle")))
+    except ConfigError as err:
+        raise ConfigError(f"controller.{err.key}", err.value, err.allowed, source) from None
+    params["check_bandwidth"] = False
+
+
+#: checks of a node's validated parameters that need more than its schema, run once while resolving
+POST_CHECKS: dict[str, Callable[[dict, str], None]] = {"quad_controller": check_quad_controller}
+
 RESOLVERS: dict[str, Callable[[Context], dict]] = {
     "trajectory": resolve_trajectory, "quad_plant": resolve_quad_plant, "quad_sensors": resolve_quad_sensors,
     "quad_controller": resolve_quad_controller, "wind_field": resolve_wind_field,
@@ -349,6 +397,9 @@ def load_graph_scenario(path: str | os.PathLike, duration_s: float | None = None
     nodes_doc = doc["nodes"]
     if not isinstance(nodes_doc, Mapping) or not nodes_doc:
         raise ConfigError("nodes", nodes_doc, "expected a mapping node name -> {executable, params, params_file}", p)
+    if any(ctx.fault_schedules().values()) and not any(
+            str((e or {}).get("executable", n)) == "fault_injector" for n, e in nodes_doc.items()):
+        nodes_doc = {**nodes_doc, "fault_injector": {}}   # publishes the schedule and state, injects on demand
     nodes = []
     for name, ent in nodes_doc.items():
         ent = dict(ent or {})
@@ -368,11 +419,15 @@ def load_graph_scenario(path: str | os.PathLike, duration_s: float | None = None
         else:
             resolver = RESOLVERS.get(exe)
             params = resolver(ctx) if resolver else {}
+            if FAULTS_PARAM.name in cls.full_schema():   # every node that applies faults holds the schedule
+                params[FAULTS_PARAM.name] = ctx.node_faults(cls)
             params.update(flatten(over))
             try:
                 params = cls.full_schema().validate(params, source=f"{p} (node {name})")
             except ConfigError as err:
                 raise err if err.source else err.with_source(p) from None
+            if exe in POST_CHECKS:
+                POST_CHECKS[exe](params, f"{p} (node {name})")
         if sched is not None:
             from flightwind_ros.graph.scheduling import Scheduling
 

@@ -52,7 +52,10 @@ from flightwind_ros.core.params import ConfigError, Param, ParamSchema
 
 from .node_base import LATCHED_QOS, FlightwindNode, run_node
 
-IGNORED = {"/rosout", "/parameter_events", RUN_INFO_TOPIC, RECORDING_STATUS_TOPIC}
+PARAMETER_EVENTS_TOPIC = "/parameter_events"
+PARAMETER_EVENT_TYPE = "rcl_interfaces/msg/ParameterEvent"
+#: never subscribed by discovery (the recorder writes these itself; /parameter_events has its own subscription)
+IGNORED = {"/rosout", PARAMETER_EVENTS_TOPIC, RUN_INFO_TOPIC, RECORDING_STATUS_TOPIC}
 
 SCHEMA = ParamSchema("bag_recorder", [
     Param("bag_path", "", "bag folder to create ('' = rosbag2_<date>_<time> in the working directory)"),
@@ -66,6 +69,8 @@ SCHEMA = ParamSchema("bag_recorder", [
           "250 Hz IMU, as deep as the publishers' history)", min=1, max=100000),
     Param("run_info_file", "", "JSON file with the run's scenario and parameters ('' = none)"),
     Param("record_clock", True, "record /clock (lockstep runs)"),
+    Param("record_parameter_events", True, "record the live parameter changes of the graph's nodes "
+          "(/parameter_events carrying changed or deleted parameters; declarations at start-up are not changes)"),
     Param("wait_for_nodes", [""], "subscribe (and store run_info) only once each of these node names publishes "
           "a listed topic, so that gated nodes start together; [''] = at once"),
     Param("wait_timeout_s", 60.0, "with wait_for_nodes: longest wait before recording what is there", "s",
@@ -90,6 +95,38 @@ def parse_topic_spec(spec: str) -> tuple[str, str | None, str | None]:
     if kind not in (None, "stream", "command", "latched"):
         raise ConfigError("topics", spec, "kind must be stream, command or latched")
     return name, msgtype, kind
+
+
+def parameter_event_cdr(msg) -> bytes:
+    """CDR bytes of an rclpy ``ParameterEvent``, serialized by the bag's own type store (rosbags).
+
+    Not ``rclpy.serialization.serialize_message``: for ParameterValue it returns 8 bytes more than the
+    message's CDR (measured here: 108 for a 100-byte event, whose DDS sample is 100), which rosbags refuses
+    on reading ("CDR message size mismatch")."""
+    import numpy as np
+
+    from flightwind_ros.bag.writer import _typestore
+
+    ts = _typestore()
+    types = ts.types
+    value_t, param_t = types["rcl_interfaces/msg/ParameterValue"], types["rcl_interfaces/msg/Parameter"]
+
+    def param(p):
+        v = p.value
+        return param_t(name=p.name, value=value_t(
+            type=int(v.type), bool_value=bool(v.bool_value), integer_value=int(v.integer_value),
+            double_value=float(v.double_value), string_value=v.string_value,
+            byte_array_value=np.frombuffer(b"".join(v.byte_array_value), dtype=np.uint8),
+            bool_array_value=np.array(v.bool_array_value, dtype=bool),
+            integer_array_value=np.array(v.integer_array_value, dtype=np.int64),
+            double_array_value=np.array(v.double_array_value, dtype=np.float64),
+            string_array_value=list(v.string_array_value)))
+    event = types[PARAMETER_EVENT_TYPE](
+        stamp=types["builtin_interfaces/msg/Time"](sec=msg.stamp.sec, nanosec=msg.stamp.nanosec), node=msg.node,
+        new_parameters=[param(p) for p in msg.new_parameters],
+        changed_parameters=[param(p) for p in msg.changed_parameters],
+        deleted_parameters=[param(p) for p in msg.deleted_parameters])
+    return bytes(ts.serialize_cdr(event, PARAMETER_EVENT_TYPE))
 
 
 class BagRecorder(FlightwindNode):
@@ -156,6 +193,13 @@ class BagRecorder(FlightwindNode):
         for name, msgtype, kind in self.specs:
             if msgtype:
                 self._subscribe(name, msgtype, kind)
+        if self.params["record_parameter_events"] and not self.externally_driven:
+            # lockstep: the loop hands the composed nodes' events to record_parameter_event (no DDS in between)
+            from rcl_interfaces.msg import ParameterEvent
+            from rclpy.qos import qos_profile_parameter_events
+
+            self.subs[PARAMETER_EVENTS_TOPIC] = self.create_subscription(
+                ParameterEvent, PARAMETER_EVENTS_TOPIC, self.record_parameter_event, qos_profile_parameter_events)
         if self.params["discover"] or any(t is None for _, t, _ in self.specs):
             self.create_timer(self.params["discovery_period_s"], self._discover, clock=self._steady)
             self._discover()
@@ -212,6 +256,21 @@ class BagRecorder(FlightwindNode):
         self.writer.write(topic, data, self.now_ns())
         self.received[topic] += 1
 
+    def record_parameter_event(self, msg) -> None:
+        """Write one ``rcl_interfaces/msg/ParameterEvent`` that changes or deletes parameters (a live change),
+        at the node clock now (simulated time under lockstep); declarations are left out."""
+        if not self._recording or not (msg.changed_parameters or msg.deleted_parameters):
+            return
+        topic = PARAMETER_EVENTS_TOPIC
+        if topic not in self.writer.topics:
+            from rclpy.qos import qos_profile_parameter_events
+
+            self.writer.add_topic(topic, PARAMETER_EVENT_TYPE, [qos_profile_parameter_events])
+            self._types[topic] = PARAMETER_EVENT_TYPE
+            self.received.setdefault(topic, 0)
+        self.writer.write(topic, parameter_event_cdr(msg), self.now_ns())
+        self.received[topic] += 1
+
     def _on_lost(self, topic: str, info) -> None:
         self.qos_lost[topic] = int(info.total_count)
         self.get_logger().warning(f"{topic}: {info.total_count_change} messages lost before recording "
@@ -236,7 +295,10 @@ class BagRecorder(FlightwindNode):
                     break
                 if got is None:
                     break
-                self._on_message(topic, got[0])
+                if topic == PARAMETER_EVENTS_TOPIC:
+                    self.record_parameter_event(got[0])
+                else:
+                    self._on_message(topic, got[0])
                 taken += 1
         return taken
 

@@ -82,6 +82,9 @@ def lockstep_qos(qos) -> QoSProfile:
 
 #: logged once a node's timers run; the graph runner starts the scenario clock when every node said it
 STARTED_MARK = "flightwind node started"
+#: logged once a node has built its core objects and warmed up, before it waits at its start-up gate, with the
+#: CPU seconds spent so far (imports included) and the set-up / warm-up times (the runner's start-up report)
+READY_MARK = "flightwind node ready"
 #: starts the warning a node logs while a timer call is at least STALL_WARN_NS late (at most once a second per timer)
 STALL_MARK = "real time degraded"
 #: a timer call this late (ns) is a stall: logged at once with STALL_MARK and counted in the stats
@@ -291,11 +294,19 @@ class FlightwindNode(Node):
         self.gc_watch = GC_WATCH
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
+        t0 = time.perf_counter()
         self.setup()
+        t1 = time.perf_counter()
+        # warm up now, while the other processes still import and discovery runs, not once the gate opens:
+        # the graph's start-up then ends with the slowest node's set-up instead of set-up + warm-up
+        self.warm_up()
+        self._warm_up_s = time.perf_counter() - t1
         self._gate_deadline = time.monotonic() + self.params["start_timeout_s"]
         if not autostart:
             pass   # the lockstep loop calls _begin() once every node exists
         elif self.params["min_subscribers"] > 0 and self.pubs:
+            self.get_logger().info(f"{READY_MARK} (CPU {time.process_time():.2f} s, set-up {1e3 * (t1 - t0):.0f} ms, "
+                                   f"warm-up {1e3 * self._warm_up_s:.0f} ms); waiting for subscribers")
             self._gate = self.create_timer(0.02, self._check_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._begin()
@@ -431,9 +442,6 @@ class FlightwindNode(Node):
     def _begin(self) -> None:
         if not self.started:
             self.started = True
-            t0 = time.perf_counter()
-            self.warm_up()
-            warm_s = time.perf_counter() - t0
             # Everything built so far (modules, core objects, kernels) lives to the end: move it out of
             # the collector's reach, so a full collection scans only what the loop allocates (measured:
             # a gen-2 collection over the start-up heap paused a node for ~60 ms).
@@ -441,7 +449,7 @@ class FlightwindNode(Node):
             gc.freeze()
             self.gc_watch.reset()
             self.start()
-            self.get_logger().info(f"{STARTED_MARK} (warm-up {1e3 * warm_s:.0f} ms)")
+            self.get_logger().info(f"{STARTED_MARK} (warm-up {1e3 * self._warm_up_s:.0f} ms)")
 
     def flush_publishers(self, timeout_s: float = 1.0) -> None:
         """Wait until reliable subscribers acknowledged the last messages (the recorder gets the final ones)."""

@@ -10,8 +10,12 @@ physics step (a separate process would need a 1 kHz truth stream).
 The estimator that processes these measurements is the ``quad_sensors`` node.
 
 Publishes (``/quad``): imu, gps + gps/velocity (at delivery, stamped at the epoch of
-validity), baro, mag, odometry (truth), battery, rotor_state, status.
+validity), baro, mag, odometry (truth), battery, rotor_state, status, and ``/faults/events``.
 Subscribes: motor_command (throttles), wind (world ENU m/s).
+
+Faults: the ``faults`` parameter (the run's quadrotor schedule) is applied as the batch runner applies it —
+:class:`flightwind_ros.quad.fault_effects.QuadFaultEffects` before every physics sub-step (motor, ESC,
+battery, gust) and the sensor suite's own schedule for the sensor kinds — so a fault acts at the same step.
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from sensor_msgs.msg import BatteryState, FluidPressure, Imu, JointState, Magnet
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, subtree
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
+from .fault_hooks import FAULT_EVENTS_PUBLICATION, FAULTS_PARAM, NodeFaults
 from .msg_util import diagnostic, read_joint_effort, read_vector3_stamped, stamp_from_ns
 from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
 from .ros_params import merge_schemas
@@ -43,6 +48,7 @@ NODE_SCHEMA = ParamSchema("quad_plant", [
     Param("initial.yaw_rad", 0.0, "start heading", "rad"),
     Param("initial.on_ground", True, "start resting on the ground (else trimmed in hover at the position)"),
     Param("wait_for_command", True, "hold the physics (time stands still) until the first motor command"),
+    FAULTS_PARAM,
 ])
 SCHEMA = merge_schemas("quad_plant", {"": NODE_SCHEMA, "vehicle": VEHICLE_SCHEMA})
 
@@ -70,6 +76,7 @@ class QuadPlantNode(FlightwindNode):
         "odometry": ("nav_msgs/msg/Odometry", "stream"),
         "rotor_state": ("sensor_msgs/msg/JointState", "stream"),
         "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream"),
+        **FAULT_EVENTS_PUBLICATION,
     }
 
     def setup(self) -> None:
@@ -101,6 +108,10 @@ class QuadPlantNode(FlightwindNode):
         self._waiting = 0
         for t in self.PUBLICATIONS:
             self.publisher(t)
+        from flightwind_ros.quad.faults import QUAD_FAULTS
+
+        self.faults = NodeFaults(self, QUAD_FAULTS)
+        self._apply_schedule()
         # raw CDR read by msg_util: no message tree per command / wind sample
         self.create_subscription(JointState, "motor_command", self._on_command, COMMAND_QOS, raw=True)
         self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS, raw=True)
@@ -122,12 +133,24 @@ class QuadPlantNode(FlightwindNode):
         self._mag = MagneticField()
         self._mag.header.frame_id = "base_link"
 
+    def _apply_schedule(self) -> None:
+        from flightwind_ros.quad.fault_effects import QuadFaultEffects
+
+        sched = self.faults.schedule
+        self.sensors.faults = sched
+        prev = getattr(self, "fx", None)
+        self.fx = QuadFaultEffects(sched, self.params["seed"], int(self.vehicle.params["battery.cells"]),
+                                   self.faults.timeline)
+        if prev is not None:
+            self.fx._t_prev = prev._t_prev     # transitions continue from the last step, not from a first one
+
     def warm_up(self) -> None:
         """One simulated second of hover on copies of the plant and sensors: loads every kernel and
         reaches the first GPS fix, baro and mag sample, so the first real ticks pay for none of it."""
         import copy
 
         plant, sensors = copy.deepcopy(self.plant), copy.deepcopy(self.sensors)
+        sensors.faults = type(sensors.faults)()      # no fault in the warm-up
         seen = set()
         for _ in range(int(round(1.0 / self.dt_s))):
             plant.step([0.5, 0.5, 0.5, 0.5], (0.0, 0.0, 0.0))
@@ -174,10 +197,17 @@ class QuadPlantNode(FlightwindNode):
             self._one_tick(self.t0_ns + (self.ticks + 1) * period_ns)
 
     def _one_tick(self, t_end_ns: int) -> None:
-        plant, sensors = self.plant, self.sensors
+        if self.faults.poll():
+            self._apply_schedule()     # an on-demand injection, from this tick on
+        plant, sensors, fx = self.plant, self.sensors, self.fx
         imu_samples = []
         for j in range(self.n_sub):
-            plant.step(self.throttle, self.wind)
+            if fx:
+                gx, gy, gz = fx.at_step(plant.t_s, plant)
+                w = self.wind
+                plant.step(self.throttle, (w[0] + gx, w[1] + gy, w[2] + gz))
+            else:
+                plant.step(self.throttle, self.wind)
             m = sensors.update(plant)
             t_ns = t_end_ns - (self.n_sub - 1 - j) * self.dt_ns
             for fix in m.gps:
@@ -208,6 +238,7 @@ class QuadPlantNode(FlightwindNode):
                 self.trace("imu_publish", t_ns)
         self.ticks += 1
         self._publish_state(t_end_ns)
+        self.faults.publish_new(stamp_from_ns(t_end_ns))
 
     def _publish_gps(self, fix, t_ns: int) -> None:
         from geometry_msgs.msg import TwistStamped

@@ -4,7 +4,10 @@ Wraps :func:`flightwind_ros.quad.trajectory.build_trajectory` (feasibility-check
 retimed). Publishes ``/quad/reference`` (one MultiDOFJointTrajectory point: position +
 yaw quaternion, velocity, acceleration; stamped at the sample time) at ``rate_hz``
 (the position-loop rate; sample times ``k * period`` exactly as the batch runner's
-table) and the whole planned ``/quad/path`` once (transient local).
+table) and the whole planned ``/quad/path`` once (transient local). Live commands (parameters, applied at the
+next sample): ``command.target_m`` (a rest-to-rest move there) and ``command.preset`` (a move to the preset's
+start point, then the preset). A ``link_loss`` fault of the run's schedule (``faults`` parameter) silences the
+reference for the samples whose time it covers, as the batch runner holds its last reference then.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from flightwind_ros.core.params import Param, ParamSchema, subtree
 from flightwind_ros.quad.trajectory import TRAJECTORY_SCHEMA
 
+from .fault_hooks import FAULT_EVENTS_PUBLICATION, FAULTS_PARAM, NodeFaults
 from .msg_util import stamp_from_ns
 from .node_base import FlightwindNode, run_node
 from .ros_params import merge_schemas
@@ -31,6 +35,11 @@ NODE_SCHEMA = ParamSchema("trajectory", [
           "there rest-to-rest and holds it (the planned trajectory is left)", "m", length=3, min=-1000.0,
           max=1000.0),
     Param("command.move_time_s", 4.0, "duration of a move to a new target point", "s", min=0.1, max=600.0),
+    Param("command.preset", "planned", "reference preset: a live change flies rest-to-rest (command.move_time_s) "
+          "to the preset's start point, then flies the preset from its start, built with this node's "
+          "trajectory.* parameters ('planned' = the scenario's own trajectory)",
+          choices=("planned", "hover", "step", "circle", "figure8")),
+    FAULTS_PARAM,
 ])
 SCHEMA = merge_schemas("trajectory", {"": NODE_SCHEMA, "trajectory": TRAJECTORY_SCHEMA})
 
@@ -97,8 +106,9 @@ class TrajectoryNode(FlightwindNode):
     NAMESPACE = "/quad"
     SCHEMA = SCHEMA
     PUBLICATIONS = {"reference": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "stream"),
-                    "path": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "latched")}
-    TUNABLE = ("command.target_m", "command.move_time_s")
+                    "path": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "latched"),
+                    **FAULT_EVENTS_PUBLICATION}
+    TUNABLE = ("command.target_m", "command.move_time_s", "command.preset")
 
     #: span of one tabulated block of reference samples, s
     BLOCK_S = 1.0
@@ -109,11 +119,20 @@ class TrajectoryNode(FlightwindNode):
         p = self.params
         tp = subtree(p, "trajectory")
         self.traj, self.time_scale = build_trajectory(tp, limits_from_params(tp))
+        self.planned = self.traj
+        #: sample index at which self.traj's time 0 lies (a preset started live begins later than the run)
+        self._traj_k0 = 0
+        #: a preset to fly once the move to its start point ends, and the one checked by check_parameters
+        self._after = None
+        self._checked_preset: tuple | None = None
         dt = p["plant_dt_s"]
         self.period_s = max(1, int(round(1.0 / (p["rate_hz"] * dt)))) * dt
         self.k = 0
         self.publisher("reference")
         self.publisher("path")
+        from flightwind_ros.quad.faults import QUAD_FAULTS
+
+        self.faults = NodeFaults(self, QUAD_FAULTS)
         # the reference is tabulated in blocks (one vectorised spline evaluation per block, like the
         # batch runner's table) instead of one scalar evaluation (~0.3 ms) per sample
         self._block_n = max(1, int(round(self.BLOCK_S / self.period_s)))
@@ -143,16 +162,45 @@ class TrajectoryNode(FlightwindNode):
         self._publish_sample()
         self.rate_timer("reference", 1.0 / self.period_s, self._on_timer)
 
+    def preset_trajectory(self, values: dict):
+        """The trajectory ``command.preset`` names, built (feasibility-checked or retimed as the scenario's
+        is) from the node's ``trajectory.*`` parameters; ConfigError if it cannot be flown."""
+        from flightwind_ros.core.errors import SimulationError
+        from flightwind_ros.core.params import ConfigError
+        from flightwind_ros.quad.trajectory import build_trajectory, limits_from_params
+
+        preset = values["command.preset"]
+        if preset == "planned":
+            return self.planned
+        tp = {**subtree(values, "trajectory"), "preset": preset}
+        try:
+            return build_trajectory(tp, limits_from_params(tp))[0]
+        except SimulationError as exc:   # infeasible with the node's limits and no retiming
+            raise ConfigError("command.preset", preset, str(exc)) from None
+
+    def check_parameters(self, values: dict, changed: dict) -> None:
+        """A preset must build and pass the feasibility check (kept for :meth:`apply_parameters`)."""
+        if "command.preset" in changed:
+            self._checked_preset = (changed["command.preset"], self.preset_trajectory(values))
+
     def apply_parameters(self, changed: dict) -> None:
-        """A new target point: a rest-to-rest move from the present reference sample, starting now."""
-        if "command.target_m" not in changed or self._last is None:
+        """A new target point: a rest-to-rest move from the present reference sample, starting now; a new
+        preset: the same move to the preset's start point, then the preset from its time 0."""
+        if self._last is None or not ({"command.target_m", "command.preset"} & set(changed)):
             return
         t, p, v, a, yaw = self._last
-        self._move = (self.k, rest_to_rest_quintic(p, v, a, self.params["command.target_m"],
-                                                   self.params["command.move_time_s"]),
-                      self.params["command.move_time_s"], yaw)
-        self.get_logger().info(f"moving to target {self.params['command.target_m']} m in "
-                               f"{self.params['command.move_time_s']} s")
+        dur = self.params["command.move_time_s"]
+        if "command.preset" in changed:
+            name = changed["command.preset"]
+            traj = self._checked_preset[1] if self._checked_preset and self._checked_preset[0] == name else \
+                self.preset_trajectory(self.params)
+            s0 = traj.sample(0.0)
+            goal, self._after = [float(x) for x in s0.position_m], traj
+            self.get_logger().info(f"preset {name}: moving to its start {goal} m in {dur} s, then flying it")
+        else:
+            goal, self._after = self.params["command.target_m"], None
+            self.get_logger().info(f"moving to target {goal} m in {dur} s")
+        self._move = (self.k, rest_to_rest_quintic(p, v, a, goal, dur), dur, yaw)
 
     def _on_timer(self) -> None:
         self.apply_pending_parameters()
@@ -162,18 +210,24 @@ class TrajectoryNode(FlightwindNode):
             self._publish_sample()
 
     def _sample(self, k: int) -> tuple:
-        """(t, position, velocity, acceleration, yaw) of sample ``k`` (t = k * period), from the block table."""
+        """(t, position, velocity, acceleration, yaw) of sample ``k`` (t = k * period; the trajectory's own
+        time (k - its first sample) * period), from the block table."""
         import numpy as np
 
         j = k - (self._block_k0 if self._block_k0 is not None else k + 1)
         if not 0 <= j < self._block_n:
             self._block_k0, j = k, 0
-            s = self.traj.sample(self.period_s * np.arange(k, k + self._block_n))
-            self._block = list(zip(s.t_s.tolist(), s.position_m.tolist(), s.velocity_m_s.tolist(),
+            ks = np.arange(k, k + self._block_n)
+            s = self.traj.sample(self.period_s * (ks - self._traj_k0))
+            self._block = list(zip((self.period_s * ks).tolist(), s.position_m.tolist(), s.velocity_m_s.tolist(),
                                    s.acceleration_m_s2.tolist(), s.yaw_rad.tolist()))
         return self._block[j]
 
     def _publish_sample(self) -> None:
+        if self._move is not None and self._after is not None and \
+                (self.k - self._move[0]) * self.period_s >= self._move[2] - 1e-9:
+            # the move to a preset's start point is complete: fly the preset from its time 0, from this sample
+            self.traj, self._traj_k0, self._after, self._move, self._block_k0 = self._after, self.k, None, None, None
         if self._move is None:
             t, p, v, a, yaw = self._sample(self.k)
         else:
@@ -181,6 +235,9 @@ class TrajectoryNode(FlightwindNode):
             t = self.k * self.period_s
             p, v, a = eval_quintic(coeffs, min(dur, (self.k - k0) * self.period_s))
         self._last = (t, p, v, a, yaw)
+        self.faults.poll()
+        if self.faults.schedule.active(t, "link_loss"):
+            return                 # the link is down: this sample never reaches the controller
         m = self._msg
         m.header.stamp = stamp_from_ns(self.t0_ns + int(round(t * 1e9)))
         fill_reference_point(self._point, t, p, v, a, yaw)

@@ -15,8 +15,14 @@ start state every tick, as a turbine waits for its controller to boot (real time
 and grid interface act only once their start-up gate has opened, so the recorder hears everything
 they publish; in lockstep the first command comes within the first instant, so nothing waits).
 
+Faults (``faults`` parameter, :mod:`flightwind_ros.nodes.fault_hooks`): the plant-side kinds of
+:mod:`flightwind_ros.turbine.mechanical_faults` (pitch drive stuck / runaway / slow on one blade, loss of
+generator load) act at the same steps as in the batch runner; the supervisor's generator breaker and HSS brake
+arrive with ``generator_command`` (names ``breaker_closed``, 1 = closed, and ``brake_torque_nm``), held over
+the step like the pitch command. Events go out on ``/faults/events``.
+
 Publishes ``/turbine/shaft``, ``blade_pitch``, ``rotor_loads``, ``tower_loads``, ``status``;
-subscribes ``wind``, ``pitch_command`` and ``/grid/measurements`` (``torque_em_nm``).
+subscribes ``wind``, ``pitch_command``, ``generator_command`` and ``/grid/measurements`` (``torque_em_nm``).
 """
 from __future__ import annotations
 
@@ -28,7 +34,10 @@ from sensor_msgs.msg import JointState
 
 from flightwind_ros.core.params import Param, ParamSchema
 from flightwind_ros.turbine import graph_params as tr
+from flightwind_ros.turbine.faults import TURBINE_FAULTS
+from flightwind_ros.turbine.mechanical_faults import PlantFaults
 
+from .fault_hooks import FAULT_EVENTS_PUBLICATION, FAULTS_PARAM, NodeFaults
 from .msg_util import diagnostic, stamp_from_ns
 from .node_base import COMMAND_QOS, SENSOR_SUB_QOS, FlightwindNode, run_node
 from .ros_params import merge_schemas
@@ -39,6 +48,7 @@ NODE_SCHEMA = ParamSchema("turbine_plant", [
           "until the first pitch command, so the run starts under control"),
     Param("aero_model", "table", "quasi-steady BEM table or the unsteady (dynamic inflow / dynamic stall) model",
           choices=("table", "unsteady")),
+    FAULTS_PARAM,
 ])
 SCHEMA = merge_schemas("turbine_plant", [NODE_SCHEMA, tr.INITIAL_SCHEMA, tr.ROTOR_DIR_SCHEMA, tr.rotor_schema(),
                                          tr.MECHANICS_SCHEMA])
@@ -55,7 +65,8 @@ class TurbinePlantNode(FlightwindNode):
                     "blade_pitch": ("sensor_msgs/msg/JointState", "stream"),
                     "rotor_loads": ("geometry_msgs/msg/WrenchStamped", "stream"),
                     "tower_loads": ("geometry_msgs/msg/WrenchStamped", "stream"),
-                    "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream")}
+                    "status": ("diagnostic_msgs/msg/DiagnosticArray", "stream"),
+                    **FAULT_EVENTS_PUBLICATION}
 
     def setup(self) -> None:
         p = self.params
@@ -73,9 +84,37 @@ class TurbinePlantNode(FlightwindNode):
         self.commanded = False
         for t in self.PUBLICATIONS:
             self.publisher(t)
+        self._setup_faults()
         self.create_subscription(Vector3Stamped, "wind", self._on_wind, SENSOR_SUB_QOS)
         self.create_subscription(JointState, "pitch_command", self._on_pitch, COMMAND_QOS)
         self.create_subscription(JointState, "/grid/measurements", self._on_grid, SENSOR_SUB_QOS)
+        self.create_subscription(JointState, "generator_command", self._on_generator_command, COMMAND_QOS)
+
+    def _setup_faults(self) -> None:
+        """The run's fault schedule (plant-side kinds) and the supervisor's breaker and brake, closed/off."""
+        self.faults = NodeFaults(self, TURBINE_FAULTS)
+        self.plant_faults = PlantFaults(self.faults.schedule, self.faults.timeline, self.sim.actuator)
+        self.breaker_closed = True
+        self.brake_nm = 0.0
+        self.t_gen_in = self.t_gen      # the generator's torque before breaker / load faults
+
+    def _on_generator_command(self, msg: JointState) -> None:
+        names = list(msg.name)
+        if "breaker_closed" in names:
+            self.breaker_closed = msg.effort[names.index("breaker_closed")] > 0.5
+        if "brake_torque_nm" in names:
+            self.brake_nm = float(msg.effort[names.index("brake_torque_nm")])
+
+    def _step_faults(self, t_s: float) -> None:
+        """At the start of the step at ``t_s``: actuator faults set, the generator torque as the drivetrain
+        gets it (breaker open: none; load fault: scaled) and the brake (the batch runner's order)."""
+        if self.faults.poll():
+            t_prev = self.plant_faults.t_prev
+            self.plant_faults = PlantFaults(self.faults.schedule, self.faults.timeline, self.sim.actuator)
+            self.plant_faults.t_prev = t_prev
+        load = self.plant_faults.apply(t_s)
+        self.t_gen = 0.0 if not self.breaker_closed else self.t_gen_in * load
+        self.sim.drivetrain.brake_torque_nm = self.brake_nm
 
     def _aero(self):
         sim = self.sim
@@ -96,12 +135,14 @@ class TurbinePlantNode(FlightwindNode):
 
     def _on_pitch(self, msg: JointState) -> None:
         if msg.position:
-            self.pitch_cmd = msg.position[0]   # collective: every blade gets the same demand
+            # one demand per blade (a stop sequence starts each blade from its own angle), else collective
+            pos = [float(x) for x in msg.position]
+            self.pitch_cmd = pos if len(pos) == self.sim.actuator.n_blades else pos[0]
             self.commanded = True
 
     def _on_grid(self, msg: JointState) -> None:
         try:
-            self.t_gen = msg.position[list(msg.name).index("torque_em_nm")]
+            self.t_gen_in = self.t_gen = msg.position[list(msg.name).index("torque_em_nm")]
         except ValueError:
             pass
 
@@ -116,6 +157,7 @@ class TurbinePlantNode(FlightwindNode):
         while self.k < due:
             sim, dt = self.sim, self.dt_s
             t = self.k * dt
+            self._step_faults(t)
             # aero of the step from the state at its start, the latest wind and pitch (batch order)
             self.q_aero, self.thrust = self._aero()
             sim.drivetrain.step(dt, self.q_aero, self.t_gen, t)
@@ -123,6 +165,7 @@ class TurbinePlantNode(FlightwindNode):
             sim.actuator.step(dt, self.pitch_cmd)
             self.k += 1
             self._publish(self.t0_ns + self.k * period_ns)
+            self.faults.publish_new(stamp_from_ns(self.t0_ns + self.k * period_ns))
 
     def _publish(self, t_ns: int, status: bool = True) -> None:
         sim = self.sim

@@ -1,7 +1,7 @@
 """wind_field: the wind of both systems from one seeded source.
 
 Quadrotor side: the core scenario's wind model (``none | constant | step | dryden``,
-:func:`flightwind_ros.quad.sim.make_wind`), sampled at ``quad.rate_hz`` at the vehicle's
+:func:`flightwind_ros.wind.quad_wind.make_quad_wind`), sampled at ``quad.rate_hz`` at the vehicle's
 latest true position and published on ``/quad/wind`` (world ENU, m/s), held by the
 plant between samples as the batch runner does. Turbine side: the turbine scenario's
 hub-height wind from ``turbine.wind.*`` (the turbine scenario's wind schema: steady, step, IEC EOG,
@@ -51,7 +51,7 @@ class WindFieldNode(FlightwindNode):
     TUNABLE = ("command.turbine_offset_m_s", "command.gust_m_s", "command.gust_duration_s")
 
     def setup(self) -> None:
-        from flightwind_ros.quad.sim import make_wind
+        from flightwind_ros.wind.quad_wind import make_quad_wind
 
         p = self.params
         self.position = (0.0, 0.0, 0.0)
@@ -61,7 +61,7 @@ class WindFieldNode(FlightwindNode):
             if qp["model"] == "dryden" and qp["angular_span_m"] > 0:
                 raise ConfigError("quad.angular_span_m", qp["angular_span_m"], "angular gusts reach the plant in the "
                                   "batch runner only (flightwind sim quad); /quad/wind carries the translational gust")
-            self.quad_wind = make_wind(qp, p["seed"])
+            self.quad_wind = make_quad_wind(qp, p["seed"])
             if self.quad_wind is not None:
                 self.quad_wind.reset(p["seed"])
             self.publisher("/quad/wind")

@@ -219,3 +219,13 @@ class AttitudePID:
             return self.linear_controller(axis)
         s = control.tf("s")
         return self.kp[axis] + self.ki[axis] / s
+
+    def set_gains(self, changes: Mapping) -> None:
+        """Live tuning at a sample boundary: new ``attitude.kp`` / ``ki`` / ``kd`` / ``tau_d_s`` (validated
+        values, units as in the schema); the integrator and derivative memory are kept (bumpless for the
+        P and I paths), and the compiled kernel's parameter array is rewritten in place."""
+        p = {**self.p, **{k: v for k, v in changes.items() if k.startswith("attitude.")}}
+        fresh = AttitudePID(p, self.J, self.engine)
+        self.p = p
+        self.kp, self.ki, self.kd, self.a, self.b, self.kb = fresh.kp, fresh.ki, fresh.kd, fresh.a, fresh.b, fresh.kb
+        self.params_array[:] = fresh.params_array

@@ -33,6 +33,7 @@ import numpy as np
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, check_multiple
 from flightwind_ros.core.paths import config_path
 from flightwind_ros.quad.attitude_pid import ATTITUDE_PID_PARAMS, AttitudePID
+from flightwind_ros.quad.failsafe import FAILSAFE_PARAMS, Failsafe
 from flightwind_ros.quad.full_state_lqr import FULL_STATE_PARAMS, FullStateLQR
 from flightwind_ros.quad.lqr_position import LQR_POSITION_PARAMS, LQRPositionController, axis_closed_loop
 from flightwind_ros.quad.mixer import Mixer
@@ -57,7 +58,7 @@ CONTROLLER_SCHEMA = ParamSchema("controller", [
           min=0.0, max=0.5),
     Param("battery_voltage_filter_s", 0.1, "time constant of the battery-voltage measurement filter", "s",
           min=0.0),
-] + LQR_POSITION_PARAMS + ATTITUDE_PID_PARAMS + SLIDING_MODE_PARAMS + FULL_STATE_PARAMS,
+] + LQR_POSITION_PARAMS + ATTITUDE_PID_PARAMS + SLIDING_MODE_PARAMS + FULL_STATE_PARAMS + FAILSAFE_PARAMS,
     checks=[_check_rates])
 
 
@@ -281,6 +282,8 @@ class QuadController:
                                and isinstance(self.attitude, AttitudePID))
         self._kfilt = ck.controller_filter_voltage
         self._kinner = ck.controller_inner
+        #: detection of failures and the hold / land / descend responses (:mod:`.failsafe`), at the position rate
+        self.failsafe = Failsafe(p, int(vehicle.params["battery.cells"]), self.pos_dt_s, vehicle.weight_n)
         self.reset()
 
     # ----- public state (views of state_array)
@@ -349,6 +352,7 @@ class QuadController:
         for part in (self.position, self.attitude, self.full):
             if part is not None:
                 part.reset()
+        self.failsafe.reset()
 
     def position_sample_due(self) -> bool:
         """True when the next :meth:`step` runs the position loop."""
@@ -358,8 +362,19 @@ class QuadController:
         """One attitude sample at time ``t_s``: state (truth or estimate) + reference -> four throttles.
 
         ``pos, vel`` world ENU (m, m/s), ``q`` wxyz body->world, ``omega`` body rate (rad/s),
-        ``v_batt_v`` the measured battery voltage (V, low-pass filtered here).
+        ``v_batt_v`` the measured battery voltage (V, low-pass filtered here). At a position sample the
+        failsafe (:attr:`failsafe`) may replace ``ref``; once it has landed, the throttles are 0.
         """
+        fs = self.failsafe
+        if fs.enabled:
+            if self._k % self.n_pos == 0 and not fs.disarmed:
+                ref = fs.update(t_s, pos, vel, self.throttle, self.thrust_n, self.v_batt, ref)
+                if fs.attitude_only and self.position is not None:
+                    self.position.integral[0] = self.position.integral[1] = 0.0
+            if fs.disarmed:
+                self._k += 1
+                self.throttle = [0.0] * 4
+                return self.throttle
         if self.compiled_inner:
             a = self._kfilt(float(v_batt_v), self._v_alpha, self.state_array)
             if self._k % self.n_pos == 0:

@@ -27,8 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.signal import lfilter
 
 from flightwind_ros.quad.imu_mount import ImuMount
 from flightwind_ros.quad.vehicle import Vehicle
@@ -42,10 +40,28 @@ def gauss_markov_avar_shape(x):
     return (2 * x - 3 + 4 * np.exp(-x) - np.exp(-2 * x)) / (x * x)
 
 
-_res = minimize_scalar(lambda x: -gauss_markov_avar_shape(x), bounds=(0.1, 20.0), method="bounded",
-                       options={"xatol": 1e-10})
-GM_AVAR_PEAK = float(-_res.fun)      # ≈ 0.38
-GM_AVAR_PEAK_X = float(_res.x)       # ≈ 1.89
+def _gauss_markov_avar_peak_x(lo: float = 0.1, hi: float = 20.0) -> float:
+    """x = τ/T_c of the Allan-variance peak of :func:`gauss_markov_avar_shape`, by bisection.
+
+    With g(x) = 2x − 3 + 4e^(−x) − e^(−2x), d/dx [g/x²] = 0 ⇔ h(x) = x·g'(x) − 2g(x) = 0, where
+    h(x) = 2x(1 − e^(−x))² − 4x + 6 − 8e^(−x) + 2e^(−2x) is positive below the peak and negative above.
+    Pure Python (no scipy.optimize at import: every quadrotor node imports this module).
+    """
+    def h(x):
+        e = math.exp(-x)
+        return 2 * x * (1 - e) ** 2 - 4 * x + 6 - 8 * e + 2 * e * e
+
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if h(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+GM_AVAR_PEAK_X = _gauss_markov_avar_peak_x()                       # ≈ 1.89
+GM_AVAR_PEAK = float(gauss_markov_avar_shape(GM_AVAR_PEAK_X))      # ≈ 0.38
 
 
 def gauss_markov_sigma(bias_instability: float) -> float:
@@ -88,6 +104,19 @@ class _Axes:
                                      + [v for row in self.M for v in row] + self.turn_on)
         self.state_array = np.zeros(6)
         self.state_array[3:6] = rng.normal(0.0, self.sigma_gm, 3)  # start stationary
+
+        self._healthy = (list(self.turn_on), self.range)
+
+    def set_fault(self, bias=(0.0, 0.0, 0.0), range_limit: float | None = None) -> None:
+        """A fault from the next sample on: ``bias`` added to the turn-on bias (the factory calibration does not
+        know it), the range clipped to ``range_limit`` (None = the instrument's own); zeros/None = healthy."""
+        from flightwind_ros.quad import sensor_kernels as sk
+
+        turn_on, rng = self._healthy
+        self.turn_on = [b + float(d) for b, d in zip(turn_on, bias)]
+        self.range = rng if range_limit is None else min(rng, float(range_limit))
+        self.params_array[sk.AX_TURN_ON:sk.AX_TURN_ON + 3] = self.turn_on
+        self.params_array[sk.AX_RANGE] = self.range
 
     @property
     def b_rw(self) -> np.ndarray:
@@ -221,6 +250,8 @@ class Imu:
         tc = P[_key(P, instrument)]
         phi = math.exp(-dt / tc)
         sgm = gauss_markov_sigma(P[f"imu.{instrument}_bias_instability"])
+        from scipy.signal import lfilter     # analysis only: the nodes never call this
+
         z = self.rng.standard_normal((3, n, 3))
         gm0 = self.rng.normal(0.0, sgm, 3)
         gm = lfilter([math.sqrt(1 - phi * phi) * sgm], [1.0, -phi], z[1], axis=0, zi=(phi * gm0)[None, :])[0]

@@ -92,12 +92,15 @@ def weights(p: Mapping) -> tuple[np.ndarray, np.ndarray]:
 
 def design(p: Mapping) -> dict:
     """LQR design: gain K (3×9), Riccati solution P, closed-loop eigenvalues; checks the eigenvalue bound."""
-    import control
+    # scipy's CARE solver directly (what control.lqr calls): the quad_controller node designs at start-up, and
+    # importing python-control there cost it about 1 CPU s
+    from scipy.linalg import solve_continuous_are
 
     a, b = translational_model()
     q, r = weights(p)
     try:
-        k, s, e = control.lqr(a, b, q, r)
+        s = solve_continuous_are(a, b, q, r)
+        k = np.linalg.solve(r, b.T @ s)
     except Exception as exc:  # (A,B) is controllable, so this means a degenerate Q (e.g. all zero)
         raise ConfigError("position.q_position", p["position.q_position"],
                           f"LQR has no stabilising solution with these weights ({exc})") from None

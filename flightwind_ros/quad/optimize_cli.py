@@ -6,14 +6,11 @@ DEFAULT_CONSTRAINTS = ("peak_vertical_accel_g<=1.5", "bandwidth_ratio>=3")
 
 def register(sub, groups) -> None:
     """Add ``optimize quad`` to the CLI."""
-    from flightwind_ros.cli import add_json_flag
+    from flightwind_ros.cli import add_json_flag, command_group
     from flightwind_ros.quad.optimize import FIGURES, SEARCH_SPACE
 
-    o = sub.add_parser("optimize", help="search controller weights under constraints evaluated by simulation",
-                       description="Search controller weights with a global optimiser under constraints "
-                                   "evaluated by simulation.")
-    os_ = o.add_subparsers(dest="target", metavar="SYSTEM")
-    o.set_defaults(func=lambda a, _o=o: (_o.print_help(), 2)[1])
+    os_ = command_group(sub, groups, "optimize", "search controller weights under constraints evaluated by simulation",
+                        "Search controller weights with a global optimiser under constraints evaluated by simulation.")
     q = os_.add_parser("quad", help="LQR weights + attitude gains on the landing scenario (differential evolution)",
                        description="Minimise one figure of a simulated scenario (default: the landing) over the "
                                    "LQR weights and attitude gains (log10 search space) with "

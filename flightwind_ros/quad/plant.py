@@ -12,6 +12,8 @@ and the wind velocity (world ENU, m/s) at the vehicle — the plant never owns a
 Each rotor integrates its *true* constants sᵢ k1, sᵢ k2, sᵢ kq (``motor.constant_scale``,
 :meth:`.Vehicle.true_rotor_coefficients`); every other consumer of the vehicle (controller, mixer, trim) keeps
 the nominal ones, so a scale ≠ 1 is a motor/propeller mismatch the flight code does not know about.
+Faults (:meth:`QuadrotorPlant.set_faults`, from :mod:`.faults`) scale each rotor's thrust, drag torque and
+duty and the pack's open-circuit voltage and resistance on top of that.
 
 The right-hand side is hand-fused scalar Python (see ``docs/quad_plant.md``): numpy calls
 on 3-vectors cost microseconds each, which would make one 1 kHz step ~150 µs. The same
@@ -45,8 +47,15 @@ _FRICTION_RAMP_RAD_S = 5.0  # no-load friction torque ramps in over 0..5 rad/s (
 _QUAT_DRIFT_LIMIT = 1e-3    # |q| − 1 after one RK4 step beyond this means the integration blew up
 
 
-def make_rhs(veh: Vehicle):
+#: the healthy plant: (thrust factor x4, drag-torque factor x4, drive factor x4, OCV factor, resistance factor)
+NO_FAULTS = (1.0,) * 14
+
+
+def make_rhs(veh: Vehicle, faults: Sequence[float] = NO_FAULTS):
     """Return ``f(s, u0, u1, u2, u3, wind_x, wind_y, wind_z, aux, gust) -> ds`` for vehicle ``veh``.
+
+    ``faults`` (layout :data:`NO_FAULTS`, see :meth:`QuadrotorPlant.set_faults`) scales each rotor's thrust,
+    drag torque and motor duty, the pack's open-circuit voltage and its internal resistance.
 
     ``gust`` is the angular velocity of the air (world ENU, rad/s: Dryden p, q, r); the rotors see the air move
     across the disks as the body's rate relative to it, ω − Rᵀ gust (differential axial inflow).
@@ -74,8 +83,12 @@ def make_rhs(veh: Vehicle):
     ke, kt, rm, jr, i0 = veh.ke_v_s_rad, veh.kt_n_m_a, veh.resistance_ohm, veh.rotor_inertia_kg_m2, veh.no_load_current_a
     wf = _FRICTION_RAMP_RAD_S
     inv_rm, inv_jr, inv_wf = 1.0 / rm, 1.0 / jr, 1.0 / wf
-    rb = float(P["battery.resistance_ohm"])
-    cells = float(P["battery.cells"])
+    fth0, fth1, fth2, fth3 = (float(f) for f in faults[0:4])
+    fq0, fq1, fq2, fq3 = (float(f) for f in faults[4:8])
+    fd0, fd1, fd2, fd3 = (float(f) for f in faults[8:12])
+    kq0, kq1, kq2, kq3 = kq0 * fq0, kq1 * fq1, kq2 * fq2, kq3 * fq3
+    rb = float(P["battery.resistance_ohm"]) * float(faults[13])
+    cells = float(P["battery.cells"]) * float(faults[12])
     grid = np.linspace(0.0, 1.0, _OCV_TABLE_N + 1)
     table = [cells * float(v) for v in np.interp(grid, P["battery.soc_grid"], P["battery.cell_ocv_v"])]
     table.append(table[-1])
@@ -101,6 +114,7 @@ def make_rhs(veh: Vehicle):
 
     def rhs(s, u0, u1, u2, u3, wnx, wny, wnz, aux=False, gust=(0.0, 0.0, 0.0)):
         (px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz, o0, o1, o2, o3, soc) = s
+        u0, u1, u2, u3 = u0 * fd0, u1 * fd1, u2 * fd2, u3 * fd3
         # rotation matrix body -> world
         xx, yy, zz = qx * qx, qy * qy, qz * qz
         xy, xz, yz = qx * qy, qx * qz, qy * qz
@@ -158,10 +172,10 @@ def make_rhs(veh: Vehicle):
         va1 = bz + rx * y1 - ry * x1
         va2 = bz + rx * y2 - ry * x2
         va3 = bz + rx * y3 - ry * x3
-        T0 = inflow_thrust(o0, va0, kth0, kv, cm) + k20 * o0
-        T1 = inflow_thrust(o1, va1, kth1, kv, cm) + k21 * o1
-        T2 = inflow_thrust(o2, va2, kth2, kv, cm) + k22 * o2
-        T3 = inflow_thrust(o3, va3, kth3, kv, cm) + k23 * o3
+        T0 = fth0 * (inflow_thrust(o0, va0, kth0, kv, cm) + k20 * o0)
+        T1 = fth1 * (inflow_thrust(o1, va1, kth1, kv, cm) + k21 * o1)
+        T2 = fth2 * (inflow_thrust(o2, va2, kth2, kv, cm) + k22 * o2)
+        T3 = fth3 * (inflow_thrust(o3, va3, kth3, kv, cm) + k23 * o3)
         sat0 = T0 > tmax
         sat1 = T1 > tmax
         sat2 = T2 > tmax
@@ -285,6 +299,8 @@ class QuadrotorPlant:
         self.seed = seed
         self.engine = check_engine(engine)
         self._rhs = make_rhs(vehicle)
+        #: the fault factors in force (:meth:`set_faults`)
+        self.fault_factors = NO_FAULTS
         self.params_array = pk.plant_parameters(vehicle, _OCV_TABLE_N, _FRICTION_RAMP_RAD_S, self.dt_s)
         #: the four ESCs between the throttle command and the motors (latency, update rate, idle, spin filter)
         self.esc = Esc(vehicle.params, self.dt_s)
@@ -389,6 +405,23 @@ class QuadrotorPlant:
             self._n = int(round(self._t / self.dt_s))
         self._aux = None
         self._check(self.x)
+
+    def set_faults(self, factors: Sequence[float]) -> None:
+        """Apply fault factors from the next step on (layout :data:`NO_FAULTS`; :func:`.faults.plant_factors`
+        builds them from a schedule): per rotor the thrust factor (on the inflow-law thrust), the drag-torque
+        factor (on kq) and the drive factor (on the motor duty after the ESC: 0 = desynced), then the factors on
+        the pack's open-circuit voltage and internal resistance. Both engines read the same values."""
+        from flightwind_ros.quad import plant_kernels as pk
+
+        f = tuple(float(v) for v in factors)
+        if len(f) != len(NO_FAULTS):
+            raise ValueError(f"fault factors: expected {len(NO_FAULTS)} values, got {len(f)}")
+        if f == self.fault_factors:
+            return
+        self.fault_factors = f
+        self.params_array[pk.P_THRUST_F:pk.P_RB_F + 1] = f
+        self._rhs = make_rhs(self.vehicle, f)
+        self._aux = None
 
     def set_angular_gust(self, rate_world_rad_s) -> None:
         """Angular velocity of the air (world ENU, rad/s; Dryden p, q, r) held from the next step on."""

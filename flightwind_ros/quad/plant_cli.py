@@ -16,6 +16,7 @@ import numpy as np
 
 from flightwind_ros.cli import add_json_flag, emit
 from flightwind_ros.core.params import ConfigError
+from flightwind_ros.quad.endurance import endurance_analytic
 from flightwind_ros.quad.plant import QuadrotorPlant
 from flightwind_ros.quad.vehicle import SEED_PUMP_PAYLOAD, Vehicle, load_vehicle, resolve_vehicle_path
 
@@ -95,24 +96,6 @@ def thrust_figures(v: Vehicle) -> dict:
         res[label] = {"battery_v": vb, "max_thrust_n": t, "thrust_to_weight": t / v.weight_n,
                       "hover_throttle": v.hover_throttle(vb)}
     return {"vehicle": v.name, "mass_kg": v.total_mass_kg, "weight_n": v.weight_n, **res}
-
-
-def endurance_analytic(v: Vehicle) -> dict:
-    """Quasi-static hover endurance: ∫ dSoC / I_hover(SoC) from full to reserve (or to infeasible hover)."""
-    soc, t, dsoc = v.params["battery.initial_soc"], 0.0, 0.002
-    reserve = v.params["battery.reserve_soc"]
-    reason = "reserve_soc reached"
-    energy = 0.0
-    while soc > reserve:
-        tr = v.hover_trim(soc=soc - 0.5 * dsoc)
-        if np.max(tr["throttle"]) > 1.0:
-            reason = "hover throttle exceeds 1 (voltage sag)"
-            break
-        dt = dsoc * 3600 * v.params["battery.capacity_ah"] / tr["battery_current_a"]
-        t += dt
-        energy += tr["electrical_power_w"] * dt
-        soc -= dsoc
-    return {"minutes": t / 60, "end_soc": soc, "stop": reason, "energy_wh": energy / 3600}
 
 
 def _hover_hold(v: Vehicle, z_ref: float, dt_s: float):

@@ -35,7 +35,12 @@ P_GUST = 87        # 3: angular gust, world ENU (rad/s) — an input held like t
 P_KTH_R = 90       # 4: per-rotor inflow-law K of the true plant (motor.constant_scale; Vehicle.true_rotor_coefficients)
 P_K2_R = 94        # 4: per-rotor k2
 P_KQ_R = 98        # 4: per-rotor kq
-P_TAB = 102        # n_tab + 2 entries of pack OCV
+# faults (quad/faults.py, set by QuadrotorPlant.set_faults; 1 = healthy)
+P_THRUST_F = 102   # 4: per-rotor thrust factor (a damaged or lost propeller)
+P_TORQUE_F = 106   # 4: per-rotor drag-torque factor
+P_DRIVE_F = 110    # 4: per-rotor drive factor on the duty (0 = ESC desynced: no drive)
+P_OCV_F, P_RB_F = 114, 115   # pack open-circuit voltage factor (lost cells), internal resistance factor
+P_TAB = 116        # n_tab + 2 entries of pack OCV
 N_AUX = 11         # vb, ib, sf x/y/z, sat x4 (0/1), n_contacts, n_vortex_ring
 QUAT_DRIFT_LIMIT = 1e-3
 
@@ -83,6 +88,7 @@ def plant_parameters(veh, ocv_table_n: int, friction_ramp_rad_s: float, plant_dt
     a[P_VRS] = float(P["prop.vortex_ring_onset_ratio"])
     a[P_ESC:P_ESC + 6] = esc_parameters(P, veh.plant_dt_s if plant_dt_s is None else plant_dt_s)
     a[P_KTH_R:P_KTH_R + 4], a[P_K2_R:P_K2_R + 4], a[P_KQ_R:P_KQ_R + 4] = veh.true_rotor_coefficients()
+    a[P_THRUST_F:P_RB_F + 1] = 1.0
     a[P_TAB:] = table
     return a
 
@@ -93,6 +99,7 @@ def plant_rhs(s, u0, u1, u2, u3, wnx, wny, wnz, P, ds, aux):
     px = s[0]; py = s[1]; pz = s[2]; vx = s[3]; vy = s[4]; vz = s[5]
     qw = s[6]; qx = s[7]; qy = s[8]; qz = s[9]; wx = s[10]; wy = s[11]; wz = s[12]
     o0 = s[13]; o1 = s[14]; o2 = s[15]; o3 = s[16]; soc = s[17]
+    u0 *= P[P_DRIVE_F]; u1 *= P[P_DRIVE_F + 1]; u2 *= P[P_DRIVE_F + 2]; u3 *= P[P_DRIVE_F + 3]
     xx = qx * qx; yy = qy * qy; zz = qz * qz
     xy = qx * qy; xz = qx * qz; yz = qy * qz
     wxq = qw * qx; wyq = qw * qy; wzq = qw * qz
@@ -109,7 +116,8 @@ def plant_rhs(s, u0, u1, u2, u3, wnx, wny, wnz, P, ds, aux):
     else:
         k = int(sc)
         ocv = P[P_TAB + k] + (sc - k) * (P[P_TAB + k + 1] - P[P_TAB + k])
-    inv_rm = P[P_INV_RM]; ke = P[P_KE]; kt = P[P_KT]; rb = P[P_RB]; i_aux = P[P_IAUX]
+    ocv *= P[P_OCV_F]
+    inv_rm = P[P_INV_RM]; ke = P[P_KE]; kt = P[P_KT]; rb = P[P_RB] * P[P_RB_F]; i_aux = P[P_IAUX]
     a = (u0 * u0 + u1 * u1 + u2 * u2 + u3 * u3) * inv_rm
     b = ke * (u0 * o0 + u1 * o1 + u2 * o2 + u3 * o3) * inv_rm
     vb = (ocv + rb * (b - i_aux)) / (1.0 + rb * a)
@@ -119,7 +127,8 @@ def plant_rhs(s, u0, u1, u2, u3, wnx, wny, wnz, P, ds, aux):
     c3 = (u3 * vb - ke * o3) * inv_rm
     ib = u0 * c0 + u1 * c1 + u2 * c2 + u3 * c3 + i_aux
     i0 = P[P_I0]; wf = P[P_WF]; inv_wf = P[P_INV_WF]; inv_jr = P[P_INV_JR]
-    kq0 = P[P_KQ_R]; kq1 = P[P_KQ_R + 1]; kq2 = P[P_KQ_R + 2]; kq3 = P[P_KQ_R + 3]
+    kq0 = P[P_KQ_R] * P[P_TORQUE_F]; kq1 = P[P_KQ_R + 1] * P[P_TORQUE_F + 1]
+    kq2 = P[P_KQ_R + 2] * P[P_TORQUE_F + 2]; kq3 = P[P_KQ_R + 3] * P[P_TORQUE_F + 3]
     t0 = kt * (c0 - (i0 if o0 >= wf else i0 * o0 * inv_wf))
     t1 = kt * (c1 - (i0 if o1 >= wf else i0 * o1 * inv_wf))
     t2 = kt * (c2 - (i0 if o2 >= wf else i0 * o2 * inv_wf))
@@ -154,10 +163,10 @@ def plant_rhs(s, u0, u1, u2, u3, wnx, wny, wnz, P, ds, aux):
     va1 = bz + rx * y1 - ry * x1
     va2 = bz + rx * y2 - ry * x2
     va3 = bz + rx * y3 - ry * x3
-    T0 = inflow_thrust(o0, va0, P[P_KTH_R], kv, cm) + P[P_K2_R] * o0
-    T1 = inflow_thrust(o1, va1, P[P_KTH_R + 1], kv, cm) + P[P_K2_R + 1] * o1
-    T2 = inflow_thrust(o2, va2, P[P_KTH_R + 2], kv, cm) + P[P_K2_R + 2] * o2
-    T3 = inflow_thrust(o3, va3, P[P_KTH_R + 3], kv, cm) + P[P_K2_R + 3] * o3
+    T0 = P[P_THRUST_F] * (inflow_thrust(o0, va0, P[P_KTH_R], kv, cm) + P[P_K2_R] * o0)
+    T1 = P[P_THRUST_F + 1] * (inflow_thrust(o1, va1, P[P_KTH_R + 1], kv, cm) + P[P_K2_R + 1] * o1)
+    T2 = P[P_THRUST_F + 2] * (inflow_thrust(o2, va2, P[P_KTH_R + 2], kv, cm) + P[P_K2_R + 2] * o2)
+    T3 = P[P_THRUST_F + 3] * (inflow_thrust(o3, va3, P[P_KTH_R + 3], kv, cm) + P[P_K2_R + 3] * o3)
     sat0 = T0 > tmax
     sat1 = T1 > tmax
     sat2 = T2 > tmax

@@ -9,6 +9,7 @@ not know (e.g. ``nodes:`` used by ``flightwind run``) are ignored::
     wind:       {model: none | constant | step | dryden, velocity_m_s, step_time_s, w20_m_s, ...}
     controller: {file: ../controllers/cascade.yaml, overrides: {attitude: {law: sliding_mode}}}
     estimator:  {enabled: true, ...}                                   (estimator.ESTIMATOR_SCHEMA)
+    faults:     [{kind: motor_loss, start_s: 5.0, rotor: 0, thrust_factor: 0.7}, ...]   (faults.QUAD_FAULTS)
 
 Paths are relative to the scenario file (else to ``config/``). Every section is
 validated by its schema; a bad value raises one :class:`ConfigError` naming the file,
@@ -20,6 +21,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from flightwind_ros.core.faults import FaultSchedule
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail, flatten, read_yaml
 from flightwind_ros.core.paths import find_scenario, resolve
 
@@ -83,6 +85,8 @@ class Scenario:
     controller_overrides: dict
     estimator: dict
     extra: dict = field(default_factory=dict)
+    #: the validated ``faults:`` list (:data:`flightwind_ros.quad.faults.QUAD_FAULTS`)
+    faults: FaultSchedule = field(default_factory=lambda: FaultSchedule((), "quad"))
 
     @property
     def name(self) -> str:
@@ -132,9 +136,13 @@ def scenario_from_dict(doc: Mapping, path: str | None = None) -> Scenario:
         raise ConfigError(f"controller.{next(iter(ctrl))}", ctrl[next(iter(ctrl))],
                           "the controller section takes only 'file' and 'overrides'", src)
     est = _prefixed(ESTIMATOR_SCHEMA, _section(doc, "estimator", src), "estimator", src)
-    known = {"scenario", "vehicle", "trajectory", "wind", "controller", "estimator"}
+    from flightwind_ros.quad.faults import QUAD_FAULTS
+
+    faults = QUAD_FAULTS.parse(doc.get("faults"), src, sc["duration_s"])
+    known = {"scenario", "vehicle", "trajectory", "wind", "controller", "estimator", "faults"}
     extra = {k: v for k, v in doc.items() if k not in known}
-    return Scenario(path, sc, vehicle, flatten(v_over), traj, wind, str(c_file), flatten(c_over), est, extra)
+    return Scenario(path, sc, vehicle, flatten(v_over), traj, wind, str(c_file), flatten(c_over), est, extra,
+                    faults)
 
 
 def load_scenario(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Scenario:

@@ -33,11 +33,13 @@ from flightwind_ros.core.errors import SimulationError
 from flightwind_ros.core.params import ConfigError, check_multiple
 from flightwind_ros.quad.controller import QuadController, Reference, check_sample_times, load_controller_params
 from flightwind_ros.quad.estimator import StateEstimator
-from flightwind_ros.quad.plant import QuadrotorPlant
+from flightwind_ros.quad.fault_effects import QuadFaultEffects
+from flightwind_ros.quad.plant import NO_FAULTS, QuadrotorPlant
 from flightwind_ros.quad.scenario import Scenario, load_scenario
 from flightwind_ros.quad.sensors import SensorSuite
 from flightwind_ros.quad.trajectory import build_trajectory, limits_from_params
 from flightwind_ros.quad.vehicle import load_vehicle
+from flightwind_ros.wind.quad_wind import make_quad_wind
 
 log = logging.getLogger("flightwind.sim.quad")
 
@@ -48,24 +50,6 @@ LOG_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "qw", "
                "est_qw", "est_qx", "est_qy", "est_qz",
                "u1", "u2", "u3", "u4", "rotor1_rad_s", "rotor2_rad_s", "rotor3_rad_s", "rotor4_rad_s",
                "thrust_cmd_n", "battery_v", "battery_a", "battery_soc", "wind_x_m_s", "wind_y_m_s", "wind_z_m_s"]
-
-
-def make_wind(p: Mapping, seed: int):
-    """Wind model (common ``velocity(t, position)`` interface) from the scenario's wind section, or None."""
-    model = p["model"]
-    if model == "none":
-        return None
-    if model == "constant":
-        from flightwind_ros.wind.steady import ConstantWind
-
-        return ConstantWind(p["velocity_m_s"])
-    if model == "step":
-        from flightwind_ros.wind.steady import StepWind
-
-        return StepWind(p["velocity_m_s"], p["step_time_s"], p["before_m_s"], p["rise_s"])
-    from flightwind_ros.wind.dryden import DrydenWind
-
-    return DrydenWind(p["velocity_m_s"], p["w20_m_s"], p["sample_dt_s"], seed, span_m=p["angular_span_m"])
 
 
 RTF_NOTE = ("real_time_factor = simulated s / wall s of the simulation loop only (after the numba kernels are "
@@ -127,7 +111,7 @@ class SimResult:
             paths["csv"] = os.path.join(out_dir, "timeseries.csv")
             arr = np.column_stack([self.data[c] for c in LOG_COLUMNS])
             np.savetxt(paths["csv"], arr, delimiter=",", header=",".join(LOG_COLUMNS), comments="", fmt="%.9g")
-        from flightwind_ros.cli import to_json
+        from flightwind_ros.core.jsonio import to_json
 
         with open(paths["metrics"], "w", encoding="utf-8") as fh:
             fh.write(to_json(self.metrics, indent=2) + "\n")
@@ -165,10 +149,16 @@ class QuadSim:
         max_thrust = 4 * veh.max_thrust_per_rotor_n(veh.nominal_voltage_v) / veh.total_mass_kg
         limits = limits_from_params(sc.trajectory, max_thrust_accel_m_s2=None)
         self.trajectory, self.time_scale = build_trajectory(sc.trajectory, limits)
-        self.wind = make_wind(sc.wind, seed)
+        self.wind = make_quad_wind(sc.wind, seed)
         self.estimator_enabled = sc.estimator["enabled"] if estimator_enabled is None else estimator_enabled
         self.plant = QuadrotorPlant(veh, dt, seed, engine=engine)
         self.sensors = SensorSuite(veh, seed, dt, engine=engine)
+        #: the scenario's faults (quad/faults.py), applied by QuadFaultEffects; the sensors read them too
+        self.faults = self.sensors.faults = sc.faults
+        try:
+            QuadFaultEffects(sc.faults, seed, int(veh.params["battery.cells"]))
+        except ConfigError as err:
+            raise err.with_source(src or "scenario") from None
         self.estimator = StateEstimator(sc.estimator, veh, self.sensors.imu, engine=engine)
         self.max_thrust_accel_m_s2 = max_thrust
         #: seconds spent building this object (added to the first run's real_time_factor_wall); a caller that
@@ -198,6 +188,7 @@ class QuadSim:
             # drift) are rebuilt (0.5 ms) and the estimator takes the new IMU's calibration; plant, controller,
             # estimator and wind are reset below
             self.sensors = SensorSuite(veh, sc.scenario["seed"], dt, engine=self.engine)
+            self.sensors.faults = self.faults
             if sc.estimator["use_imu_calibration"]:
                 self.estimator.set_calibration(self.sensors.imu)
         self._runs += 1
@@ -219,8 +210,11 @@ class QuadSim:
             plant.reset((r0.position_m[0], r0.position_m[1], 0.0), r0.yaw_rad, on_ground=True)
         else:
             plant.reset(r0.position_m, r0.yaw_rad, on_ground=False)
+        plant.set_faults(NO_FAULTS)
         s = plant._s
         ctrl.reset(plant.battery_voltage_v)
+        fx = QuadFaultEffects(self.faults, sc.scenario["seed"], int(veh.params["battery.cells"]))
+        ctrl.failsafe.timeline = fx.timeline
         use_est = self.estimator_enabled
         est = self.estimator
         est.reset(0.0, s[0:3], s[3:6], s[6:10])
@@ -238,7 +232,7 @@ class QuadSim:
         ref = r0
         ctx = dict(dur=dur, dt=dt, n_steps=n_steps, n_att=n_att, n_pos=n_pos, n_log=n_log, n_wind=n_wind,
                    refs=refs, use_est=use_est, stop_reserve=stop_reserve, reserve=reserve, append=append,
-                   thr=thr, v_batt=v_batt, i_batt=i_batt, ref=ref, wind=wind, progress=progress)
+                   thr=thr, v_batt=v_batt, i_batt=i_batt, ref=ref, wind=wind, progress=progress, fx=fx)
         fast = self.engine == "numba"
         t_k0 = time.perf_counter()
         if fast:
@@ -274,6 +268,10 @@ class QuadSim:
                         "trajectory_time_scale": self.time_scale, "stopped": stopped, "engine": self.engine})
         if stop_reserve:
             metrics["endurance"] = self.endurance_figures(metrics, sim_t, stopped is not None)
+        if fx or ctrl.failsafe.enabled:
+            from flightwind_ros.quad.fault_protection import quad_faults_section
+
+            metrics["faults"] = quad_faults_section(self.faults, fx.timeline, self.ctrl_params, veh, data)
         return SimResult(data, metrics, sc, info)
 
     def endurance_figures(self, metrics: Mapping, sim_t: float, reached_reserve: bool) -> dict:
@@ -282,7 +280,7 @@ class QuadSim:
         The analytic value is the quasi-static integral ∫ dQ / I_hover(SoC) of ``flightwind quad endurance``
         (out of ground effect, steady hover trim with battery sag at every state of charge).
         """
-        from flightwind_ros.quad.plant_cli import endurance_analytic
+        from flightwind_ros.quad.endurance import endurance_analytic
 
         veh = self.vehicle
         e_wh = metrics.get("energy_used_wh") or 0.0
@@ -308,15 +306,22 @@ class QuadSim:
                                                                    "progress"))
         plant, ctrl, est, sensors, wind_model = self.plant, self.controller, self.estimator, self.sensors, self.wind
         gusty = getattr(wind_model, "angular_rate_tuple", None) is not None and self.scenario.wind["angular_span_m"] > 0
+        fx = c["fx"]
+        fs = ctrl.failsafe
+        gust = (0.0, 0.0, 0.0)
         next_progress = time.perf_counter() + 2.0
         stopped = None
         k = 0
         for k in range(n_steps):
             t = k * dt
+            if fx:
+                gust = fx.at_step(t, plant)
             s = plant._s
             if k % n_att == 0:
                 if k % n_pos == 0:
-                    ref = refs[k // n_pos]
+                    if not (fx and fx.setpoint_blocked(t)):
+                        ref = refs[k // n_pos]
+                        fs.setpoint_received(t)
                     aux = plant._outputs()   # battery voltage measured at the position rate
                     v_batt, i_batt = aux[0], aux[1]
                     if stop_reserve and s[17] <= reserve:
@@ -331,17 +336,19 @@ class QuadSim:
                 wind = wind_model.velocity_tuple(t, s[0:3])
                 if gusty:
                     plant.set_angular_gust(wind_model.angular_rate_tuple(t, s[0:3]))
+            air = (wind[0] + gust[0], wind[1] + gust[1], wind[2] + gust[2]) if fx else wind
             if k % n_log == 0:
                 ep, ev, eq, _ = est.state
                 append((t,) + tuple(s[0:13]) + tuple(ref.position_m) + tuple(ref.velocity_m_s) + (ref.yaw_rad,)
                        + ep + ev + eq + tuple(thr) + tuple(s[13:17]) + (ctrl.thrust_n, v_batt, i_batt, s[17])
-                       + wind)
-            plant.step(thr, wind)
+                       + air)
+            plant.step(thr, air)
             m = sensors.update(plant)
             if m.imu is not None:
                 est.update_imu(m.t_s, m.imu.accel_m_s2.tolist(), m.imu.gyro_rad_s.tolist())
             for fix in m.gps:
                 est.update_gps(fix)
+                fs.gps_received(fix.t_measured_s)
             if m.baro_altitude_m is not None:
                 est.update_baro(m.baro_altitude_m)
             if m.mag_t is not None:
@@ -388,6 +395,10 @@ class QuadSim:
         x = plant.x
         xn, work = plant._xn, plant._work
         gq = sensors.gps._queue
+        fx = c["fx"]
+        fs = ctrl.failsafe
+        gust = (0.0, 0.0, 0.0)
+        fault_steps = fx.event_steps(dt, dur) if fx else []
         next_progress = time.perf_counter() + 2.0
         stopped = None
         j = 0
@@ -396,12 +407,18 @@ class QuadSim:
             if j > 0:
                 self._sensors_slow(j)
             t = j * dt
+            if fx:
+                # faults of the steps up to the next event (every change is an event), and of their IMU samples
+                gust = fx.at_step(t, plant)
+                sensors.apply_imu_faults((j + 1) * dt)
             s = plant.state_tuple
             # ---- pre-step events of step j (same as the reference loop)
             ctrl_here = j % n_att == 0
             if ctrl_here:
                 if j % n_pos == 0:
-                    ref = refs[j // n_pos]
+                    if not (fx and fx.setpoint_blocked(t)):
+                        ref = refs[j // n_pos]
+                        fs.setpoint_received(t)
                     aux = plant._outputs()
                     v_batt, i_batt = aux[0], aux[1]
                     if stop_reserve and s[17] <= reserve:
@@ -416,17 +433,27 @@ class QuadSim:
                 wind = wind_model.velocity_tuple(t, s[0:3])
                 if gusty:
                     plant.set_angular_gust(wind_model.angular_rate_tuple(t, s[0:3]))
+            air = (wind[0] + gust[0], wind[1] + gust[1], wind[2] + gust[2]) if fx else wind
             if j % n_log == 0:
                 ep, ev, eq, _ = est.state
                 append((t,) + tuple(s[0:13]) + tuple(ref.position_m) + tuple(ref.velocity_m_s) + (ref.yaw_rad,)
                        + ep + ev + eq + tuple(thr) + tuple(s[13:17]) + (ctrl.thrust_n, v_batt, i_batt, s[17])
-                       + wind)
+                       + air)
             # ---- next event
             j1 = n_steps
             for n in periods:
                 e = (j // n + 1) * n
                 if e < j1:
                     j1 = e
+            if fs.disarmed:
+                j1 = min(j1, (j // n_att + 1) * n_att)    # motors off: every attitude sample in Python
+            if fx:
+                if fx.gust_ramping(t):
+                    j1 = j + 1
+                while fault_steps and fault_steps[0] <= j:
+                    fault_steps.pop(0)
+                if fault_steps and fault_steps[0] < j1:
+                    j1 = fault_steps[0]
             if gq:
                 jd = int(round(gq[0].t_delivered_s / dt))
                 while jd * dt + 1e-9 < gq[0].t_delivered_s:
@@ -438,7 +465,7 @@ class QuadSim:
             imu.reserve((j1 - j) // d_imu + 1)
             io[IO_ZI] = imu.noise_index
             zb = imu.noise_buffer
-            closed_loop_chunk(j, j1, ctrl_here, n_att, d_imu, use_est, dt, wind[0], wind[1], wind[2],
+            closed_loop_chunk(j, j1, ctrl_here, n_att, d_imu, use_est, dt, air[0], air[1], air[2],
                               float(v_batt), x, xn, pa, work, plant.esc.state_array, plant._duty,
                               cs, ctrl._v_alpha, ap, as_, mp, ms,
                               zb, imu.accel.params_array, imu.accel.state_array, imu.gyro.params_array,
@@ -447,7 +474,7 @@ class QuadSim:
             imu.noise_index = int(io[IO_ZI])
             u = tuple(cs[9:13].tolist())
             plant._u = plant.esc.output if plant.esc.enabled else tuple(min(max(v, 0.0), 1.0) for v in u)
-            plant._wind = wind
+            plant._wind = air
             plant._clipped = (False,) * 4
             status = int(io[IO_STATUS])
             if status:
@@ -475,6 +502,7 @@ class QuadSim:
         m = self.sensors.update(self.plant, include_imu=False)
         for fix in m.gps:
             est.update_gps(fix)
+            self.controller.failsafe.gps_received(fix.t_measured_s)
         if m.baro_altitude_m is not None:
             est.update_baro(m.baro_altitude_m)
         if m.mag_t is not None:

@@ -72,12 +72,14 @@ class RosThread:
 
 def node_schemas() -> dict:
     """Node name -> full schema, of the nodes the page's controls address."""
+    from flightwind_ros.nodes.grid_interface import GridInterfaceNode
     from flightwind_ros.nodes.quad_controller import QuadControllerNode
     from flightwind_ros.nodes.trajectory import TrajectoryNode
+    from flightwind_ros.nodes.turbine_controller import TurbineControllerNode
     from flightwind_ros.nodes.wind_field import WindFieldNode
 
-    return {"/quad/quad_controller": QuadControllerNode.full_schema(), "/quad/trajectory": TrajectoryNode.full_schema(),
-            "/wind_field": WindFieldNode.full_schema()}
+    return {f"{cls.NAMESPACE.rstrip('/')}/{cls.NODE_NAME}": cls.full_schema()
+            for cls in (QuadControllerNode, TrajectoryNode, WindFieldNode, TurbineControllerNode, GridInterfaceNode)}
 
 
 def serve(args: argparse.Namespace) -> int:

@@ -1,8 +1,10 @@
 """The station's live tuning and commands, validated before anything is sent (pure: no rclpy).
 
-Every control on the page maps to one ROS parameter of one node (:data:`CONTROLS`): the quadrotor's
-LQR weights on ``/quad/quad_controller``, the target point on ``/quad/trajectory``, the turbine's wind
-offset and gust on ``/wind_field``. A value is checked twice: here against the node's own schema
+Every control on the page maps to one ROS parameter of one node (:data:`CONTROLS`, grouped per node on
+the page): the quadrotor's LQR weights and attitude PID gains on ``/quad/quad_controller``, the target
+point and trajectory preset on ``/quad/trajectory``, the turbine's wind offset and gust on ``/wind_field``,
+its pitch PI gains, torque-loop constants and MPPT gain on ``/turbine/turbine_controller``, a grid dip on
+``/grid/grid_interface``. A value is checked twice: here against the node's own schema
 (:class:`~flightwind_ros.core.params.Param`, the one that loads the files, so the page shows the very
 message a file would give) and the station's geofence, then by the node's set-parameters callback,
 which is the authority (cross checks such as the LQR design).
@@ -23,7 +25,17 @@ class Control:
     node: str         #: fully qualified node name
     param: str        #: parameter name on that node
     label: str
+    action: str = "Apply"   #: the button's text
 
+
+#: the page's groups of controls, one per node, in page order
+NODE_TITLES = {
+    "/quad/quad_controller": "Quadrotor controller: LQR position loop, PID attitude loop",
+    "/quad/trajectory": "Quadrotor reference: target point, trajectory preset",
+    "/wind_field": "Wind: hub wind offset and gust (turbine)",
+    "/turbine/turbine_controller": "Turbine controller: pitch PI (DISCON form), generator torque",
+    "/grid/grid_interface": "Grid: voltage dip",
+}
 
 CONTROLS = [
     Control("q_position", "/quad/quad_controller", "controller.position.q_position",
@@ -32,11 +44,34 @@ CONTROLS = [
             "LQR velocity weight Q_v (x, y, z) [s^2/m^2]"),
     Control("r_acceleration", "/quad/quad_controller", "controller.position.r_acceleration",
             "LQR input weight R (x, y, z) [s^4/m^2]"),
+    Control("att_kp", "/quad/quad_controller", "controller.attitude.kp",
+            "attitude PID kp (roll, pitch, yaw) [1/s^2]"),
+    Control("att_ki", "/quad/quad_controller", "controller.attitude.ki",
+            "attitude PID ki (roll, pitch, yaw) [1/s^3]"),
+    Control("att_kd", "/quad/quad_controller", "controller.attitude.kd",
+            "attitude PID kd (roll, pitch, yaw) [1/s]"),
     Control("target", "/quad/trajectory", "command.target_m", "target point (x, y, z) [m, ENU]"),
-    Control("move_time", "/quad/trajectory", "command.move_time_s", "move time to the target [s]"),
+    Control("move_time", "/quad/trajectory", "command.move_time_s", "move time to a target / preset start [s]"),
+    Control("preset", "/quad/trajectory", "command.preset", "trajectory preset", "Fly preset"),
     Control("wind_offset", "/wind_field", "command.turbine_offset_m_s", "hub wind offset [m/s]"),
     Control("gust_duration", "/wind_field", "command.gust_duration_s", "gust length [s]"),
-    Control("gust", "/wind_field", "command.gust_m_s", "gust peak [m/s]"),
+    Control("gust", "/wind_field", "command.gust_m_s", "gust peak [m/s]", "Start gust"),
+    Control("pitch_kp", "/turbine/turbine_controller", "controller.pitch.kp_s",
+            "pitch PI K_P at zero pitch [s]"),
+    Control("pitch_ki", "/turbine/turbine_controller", "controller.pitch.ki", "pitch PI K_I at zero pitch [-]"),
+    Control("pitch_kk", "/turbine/turbine_controller", "controller.pitch.gain_schedule_kk_deg",
+            "gain schedule: pitch doubling the sensitivity θ_K [deg]"),
+    Control("torque_k", "/turbine/turbine_controller", "controller.torque.rgn2_k_nm_per_rad2_s2",
+            "MPPT gain k of T = k ω² (HSS) [N·m/(rad/s)²]"),
+    Control("torque_rate", "/turbine/turbine_controller", "controller.torque.max_rate_nm_s",
+            "generator torque rate limit [N·m/s]"),
+    Control("mppt_kp", "/turbine/turbine_controller", "controller.torque.mppt_speed_kp_nms",
+            "MPPT-table speed PI K_P [N·m·s]"),
+    Control("mppt_ki", "/turbine/turbine_controller", "controller.torque.mppt_speed_ki_nm",
+            "MPPT-table speed PI K_I [N·m]"),
+    Control("dip_duration", "/grid/grid_interface", "command.dip_duration_s", "dip duration [s]"),
+    Control("dip_residual", "/grid/grid_interface", "command.dip_residual_pu", "dip retained voltage [pu]",
+            "Start dip"),
 ]
 CONTROLS_BY_KEY = {c.key: c for c in CONTROLS}
 

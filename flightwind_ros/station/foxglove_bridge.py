@@ -130,9 +130,11 @@ class _Listener(foxglove.ServerListener):
 
     def on_get_parameters(self, client, param_names, request_id=None):
         out = []
+        # only the nodes the graph has: a get of an absent node would wait out the service timeout for nothing
+        present = {f"{ns.rstrip('/')}/{n}" for n, ns in self.node.get_node_names_and_namespaces()}
         for name in (param_names or list(self.by_name)):
             c = self.by_name.get(name)
-            if c is None:
+            if c is None or c.node not in present:
                 continue
             ok, v = self._call(self.node.request_get, c.node, c.param)
             if ok:

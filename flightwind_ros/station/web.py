@@ -17,7 +17,7 @@ from pathlib import Path
 
 from flightwind_ros.core.params import ConfigError
 
-from .commands import CONTROLS, CommandValidator
+from .commands import CONTROLS, NODE_TITLES, CommandValidator
 from .runs import RunManager, scenario_files
 from .signals import PLOTS
 
@@ -133,24 +133,38 @@ class StationPage:
             self.turb_scene.move_camera(x=-160, y=-120, z=110, look_at_z=70)
 
     def _controls(self) -> None:
+        """One card per node of the graph (:data:`~.commands.NODE_TITLES`), a row per parameter."""
         from nicegui import ui
 
         self.inputs = {}
         self.messages = {}
-        with ui.column():
-            for c in CONTROLS:
-                if c.node not in self.validator.schemas:
+        with ui.grid(columns=2).classes("w-full gap-2"):
+            for node, title in NODE_TITLES.items():
+                controls = [c for c in CONTROLS if c.node == node]
+                if node not in self.validator.schemas or not controls:
                     continue
-                with ui.row().classes("items-center"):
-                    inp = ui.input(c.label, value=format_value(self.validator.param_of(c).default)).classes(
-                        "w-96").props(f'data-testid="input-{c.key}"')
-                    # the node's present value replaces the schema default when it answers
-                    self.node.request_get(c.node, c.param,
-                                          lambda ok, v, _k=c.key: ok and self.initial.__setitem__(_k, v))
-                    ui.button("Apply" if c.key != "gust" else "Start gust",
-                              on_click=lambda _e, _k=c.key: self.apply(_k)).props(f'data-testid="apply-{c.key}"')
-                    self.messages[c.key] = ui.label("").props(f'data-testid="msg-{c.key}"')
-                    self.inputs[c.key] = inp
+                with ui.card().classes("w-full").props(f'data-testid="group-{node.strip("/").replace("/", "-")}"'):
+                    ui.label(title).classes("text-subtitle1")
+                    ui.label(node).classes("text-caption text-grey-7")
+                    for c in controls:
+                        self._control_row(c)
+
+    def _control_row(self, c) -> None:
+        from nicegui import ui
+
+        param = self.validator.param_of(c)
+        with ui.row().classes("items-center w-full no-wrap"):
+            if param.choices:
+                inp = ui.select(list(param.choices), value=param.default, label=c.label)
+            else:
+                inp = ui.input(c.label, value=format_value(param.default))
+            inp.classes("w-72").props(f'data-testid="input-{c.key}" dense')
+            # the node's present value replaces the schema default when it answers
+            self.node.request_get(c.node, c.param, lambda ok, v, _k=c.key: ok and self.initial.__setitem__(_k, v))
+            ui.button(c.action, on_click=lambda _e, _k=c.key: self.apply(_k)).props(
+                f'data-testid="apply-{c.key}" dense')
+        self.messages[c.key] = ui.label("").classes("text-caption").props(f'data-testid="msg-{c.key}"')
+        self.inputs[c.key] = inp
 
     def _runs_panel(self) -> None:
         from nicegui import ui

@@ -10,12 +10,10 @@ DEFAULT_FIT = "cp_scale,drivetrain.gearbox_efficiency,copper_loss_rated_w"
 
 def register(sub, groups) -> None:
     """Add ``calibrate turbine`` to the CLI."""
-    from flightwind_ros.cli import add_json_flag
+    from flightwind_ros.cli import add_json_flag, command_group
 
-    c = sub.add_parser("calibrate", help="fit model parameters to measured data",
-                       description="Fit model parameters to measured data (least squares, multi-start).")
-    cs = c.add_subparsers(dest="target", metavar="SYSTEM")
-    c.set_defaults(func=lambda a, _c=c: (_c.print_help(), 2)[1])
+    cs = command_group(sub, groups, "calibrate", "fit model parameters to measured data",
+                       "Fit model parameters to measured data (least squares, multi-start).")
     t = cs.add_parser("turbine", help="fit Cp scale, efficiencies, copper loss, ... to a measured power curve",
                       description="Fit turbine parameters to measured steady power (and rotor speed, pitch) vs "
                                   "wind with scipy.optimize.least_squares; print the fitted values with 95 % "

@@ -93,14 +93,18 @@ def turbulent_comparison(scenario_file, out_dir, duration_s: float | None = None
 
 
 def steady_comparison(winds_m_s=tuple(sorted(OPENFAST_RIGID_DISCON)), settle_s: float = 150.0,
-                      average_s: float = 20.0, turbine_file=None) -> list[dict]:
-    """Both controllers' steady operating points next to [OF] (rows per wind speed; rpm, deg, W)."""
+                      average_s: float = 20.0, turbine_file=None, rosco_schedule: str = "rosco") -> list[dict]:
+    """Both controllers' steady operating points next to [OF] (rows per wind speed; rpm, deg, W);
+    ``rosco_schedule`` is ROSCO's ``controller.rosco.schedule`` (``rosco`` or ``baseline``)."""
     from flightwind_ros.turbine.sim import load_rotor, power_curve
     from flightwind_ros.turbine.turbine_params import load_turbine_params
 
     curves = {}
     for ctrl in CONTROLLERS:
-        params = load_turbine_params(turbine_file, {"controller.type": ctrl})
+        over = {"controller.type": ctrl}
+        if ctrl == "rosco":
+            over["controller.rosco.schedule"] = rosco_schedule
+        params = load_turbine_params(turbine_file, over)
         rotor, table = load_rotor(params)
         rows, _ = power_curve(params, table, [float(v) for v in winds_m_s], settle_s, average_s,
                               rotor_radius_m=rotor.radius_m, air_density=rotor.rho)

@@ -29,6 +29,9 @@ def register(sub, groups) -> None:
                         description="Settled operating points (perturbed start, 150 s settle, 20 s mean) of both "
                                     "controllers next to OpenFAST rigid + DISCON.")
     s.add_argument("--winds", default=None, metavar="V,V,...", help="wind speeds in m/s (default: the table's)")
+    s.add_argument("--schedule", default="rosco", choices=("rosco", "baseline"),
+                   help="ROSCO's operating schedule (controller.rosco.schedule): its own DISCON.IN TSR tracking "
+                        "and peak shaving, or the legacy baseline's speed/pitch schedule (default %(default)s)")
     add_json_flag(s)
     s.set_defaults(func=_steady)
 
@@ -59,6 +62,6 @@ def _steady(args) -> int:
             raise ConfigError("--winds", args.winds, "comma-separated wind speeds in m/s") from None
         if not all(0.5 <= v <= 40.0 for v in winds):
             raise ConfigError("--winds", args.winds, "each wind speed in [0.5, 40] m/s")
-    rows = steady_comparison(winds)
-    emit(args, {"operating_points": rows}, lambda d: format_steady(d["operating_points"]))
+    rows = steady_comparison(winds, rosco_schedule=args.schedule)
+    emit(args, {"operating_points": rows, "rosco_schedule": args.schedule}, lambda d: format_steady(d["operating_points"]))
     return 0

@@ -152,7 +152,9 @@ def current_loop_discrete(l_pu: float, r_pu: float, omega_b: float, gains: PIGai
     plant = control.tf([(1.0 - a) / r_pu], [1.0, -a], ts)
     pi = control.tf([gains.kp, gains.ki * ts - gains.kp], [1.0, -1.0], ts)
     delay = control.tf([1.0], [1.0] + [0.0] * delay_samples, ts)
-    loop = control.minreal(pi * delay * plant, verbose=False)
+    # no minreal: the IMC PI zero 1 - Ki Ts/Kp lies near the plant pole a = exp(-Ts/tau), and cancelling the
+    # pair (minreal's default tolerance did) shifted the figures by ~1e-3 relative
+    loop = pi * delay * plant
     return loop, control.feedback(loop, 1)
 
 
@@ -215,15 +217,90 @@ DC_LINK_MIN_PHASE_MARGIN_DEG = 45.0
 DC_LINK_MIN_SEPARATION = 5.0
 
 
+def current_loop_polynomials(l_pu: float, r_pu: float, omega_b: float, gains: PIGains, ts: float,
+                             delay_samples: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator (coefficients in z, highest power first) of the loop gain ``L = N/D`` of
+    :func:`current_loop_discrete`: ``N = (Kp z + Ki Ts - Kp) (1 - a)/R``, ``D = (z - 1) z^d (z - a)``, with
+    ``a = exp(-Ts R w_b / L)``. The closed loop is ``T = N / (N + D)``."""
+    a = math.exp(-ts * omega_b * r_pu / l_pu)
+    num = np.array([gains.kp, gains.ki * ts - gains.kp]) * ((1.0 - a) / r_pu)
+    den = np.polymul(np.polymul([1.0, -1.0], [1.0] + [0.0] * delay_samples), [1.0, -a])
+    return num, den
+
+
+def _first_root(f, grid: np.ndarray, values: np.ndarray, where: np.ndarray) -> float | None:
+    """The first sign change of ``values`` on ``grid`` among the intervals flagged ``where``, refined by
+    bisection of ``f`` to machine precision; None when there is none."""
+    idx = np.nonzero((np.signbit(values[:-1]) != np.signbit(values[1:])) & where)[0]
+    if idx.size == 0:
+        return None
+    lo, hi = float(grid[idx[0]]), float(grid[idx[0] + 1])
+    f_lo = f(lo)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        f_mid = f(mid)
+        if (f_mid < 0) == (f_lo < 0):
+            lo, f_lo = mid, f_mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
 @lru_cache(maxsize=128)
 def _sampled_current_loop_figures(l_pu, r_pu, omega_b, kp, ki, ts):
-    loop, closed = current_loop_discrete(l_pu, r_pu, omega_b, PIGains(kp, ki), ts)
-    return tuple(sorted(loop_figures(loop, closed).items()))
+    """:func:`loop_figures` of the sampled current loop from its exact frequency response, in numpy.
+
+    The same definitions as python-control's ``margin`` / ``bandwidth`` on :func:`current_loop_discrete`
+    (test_converter.py compares them over a range of designs), without importing python-control, which costs
+    the ``grid_interface`` node about 1 CPU s at start-up: gain crossover |L| = 1 and phase crossover
+    (L real and negative) on ``z = exp(j w Ts)``, ``0 < w < pi/Ts``; the -3 dB bandwidth of ``T`` is the first
+    frequency where ``|T|`` drops 3 dB below ``|T(1)|``, on the same grid as :func:`bandwidth_rad_s`.
+    """
+    num, den = current_loop_polynomials(l_pu, r_pu, omega_b, PIGains(kp, ki), ts)
+    den_t = np.polyadd(num, den)
+
+    def loop(w):
+        z = np.exp(1j * w * ts)
+        return np.polyval(num, z) / np.polyval(den, z)
+
+    def closed_mag(w):
+        z = np.exp(1j * w * ts)
+        return np.abs(np.polyval(num, z) / np.polyval(den_t, z))
+
+    nyquist = math.pi / ts
+    w = np.geomspace(1e-3, nyquist, 20000)
+    lw = loop(w)
+    wcp = _first_root(lambda x: abs(loop(x)) - 1.0, w, np.abs(lw) - 1.0, np.ones(w.size - 1, bool))
+    wcg = _first_root(lambda x: loop(x).imag, w, lw.imag, (lw.real[:-1] < 0) & (lw.real[1:] < 0))
+    if wcp is not None:
+        # the phase continued from the grid (the loop's -90 deg at low frequency falls below -180 deg when unstable)
+        k = min(int(np.searchsorted(w, wcp)), w.size - 1)
+        ph = np.unwrap(np.angle(lw[:k + 1]))[-1]
+        here = float(np.angle(loop(wcp)))
+        pm = math.degrees(here + 2 * math.pi * round((ph - here) / (2 * math.pi))) + 180.0
+    else:
+        pm = float("inf")
+    gm = 1.0 / abs(loop(wcg)) if wcg is not None else float("inf")
+    target = abs(np.polyval(num, 1.0) / np.polyval(den_t, 1.0)) * 10 ** (-3.0 / 20.0)
+    grid = np.linspace(1e-3, nyquist, 2000)
+    below = closed_mag(grid) - target
+    if below[0] < 0:
+        bw = float(grid[0])
+    else:
+        bw = _first_root(lambda x: closed_mag(x) - target, grid, below, np.ones(grid.size - 1, bool))
+        bw = float("inf") if bw is None else bw
+    fig = {"crossover_hz": (wcp if wcp is not None else float("nan")) / (2 * math.pi),
+           "phase_margin_deg": float(pm),
+           "gain_margin_db": float(20 * math.log10(gm)) if np.isfinite(gm) and gm > 0 else float("inf"),
+           "bandwidth_hz": bw / (2 * math.pi)}
+    return tuple(sorted(fig.items()))
 
 
 def sampled_current_loop_figures(l_pu: float, r_pu: float, omega_b: float, gains: PIGains, ts: float) -> dict:
-    """:func:`loop_figures` of :func:`current_loop_discrete` (cached: a design is checked at every
-    ``GridInterface`` construction; ~35 ms the first time)."""
+    """:func:`loop_figures` of :func:`current_loop_discrete`, from the exact frequency response without
+    python-control (cached: a design is checked at every ``GridInterface`` construction)."""
     return dict(_sampled_current_loop_figures(float(l_pu), float(r_pu), float(omega_b), float(gains.kp),
                                               float(gains.ki), float(ts)))
 

@@ -4,7 +4,7 @@ Everything is referred to the low-speed shaft (LSS) except the generator speed a
 which live on the high-speed shaft (HSS) as a controller sees them::
 
     J_r · dω_r/dt        = T_aero − T_shaft − T_friction(ω_r)
-    J_g · dω_g/dt        = T_shaft,HSS − T_gen                  (ω_g, T_gen on the HSS)
+    J_g · dω_g/dt        = T_shaft,HSS − T_gen − T_brake        (ω_g, T_gen, T_brake on the HSS)
     dδ/dt                = ω_r − ω_g / N                        (δ: shaft twist, LSS)
     T_shaft              = K · dz(δ) + C · dδ/dt  while the gear teeth are in contact
     T_shaft,HSS          = η · T_shaft / N  (power to the generator),  T_shaft / (η N) otherwise
@@ -12,7 +12,9 @@ which live on the high-speed shaft (HSS) as a controller sees them::
 ``dz`` is the backlash dead zone (no torque for |δ| ≤ b/2, the spring acts on the excess), and
 the contact torque is clipped so the teeth can only push. Friction on the LSS is the Karnopp
 stick–slip model: inside a small speed band the rotor sticks until the net torque exceeds the
-breakaway torque; outside it the friction is Coulomb + viscous.
+breakaway torque; outside it the friction is Coulomb + viscous. The mechanical brake (``brake_torque_nm``,
+set by the supervisor's stop sequences) is Coulomb on the HSS: it opposes the generator's rotation and,
+inside the same stick band, holds it up to its torque.
 
 Without backlash, friction and losses the twist obeys J_eq δ'' + C δ' + K δ = 0 with
 J_eq = J_r·N²J_g/(J_r + N²J_g), so the free-free torsional frequency is
@@ -69,6 +71,8 @@ class TwoMassDrivetrain:
         self.state = DrivetrainState()
         self.shaft_torque_nm = 0.0
         self.friction_torque_nm = 0.0
+        #: mechanical brake on the HSS (N·m, magnitude), held over a step: set by the supervisor's stop sequence
+        self.brake_torque_nm = 0.0
 
     @classmethod
     def from_params(cls, params) -> "TwoMassDrivetrain":
@@ -146,7 +150,18 @@ class TwoMassDrivetrain:
             dw_r = -w_r * 50.0  # stuck: pull the residual speed to zero (50 1/s, much faster than any mode here)
         else:
             dw_r = (drive - fr) / self.j_r
-        dw_g = (self._hss_torque(ts, w_g) - t_gen) / self.j_g
+        net_g = self._hss_torque(ts, w_g) - t_gen
+        tb = self.brake_torque_nm
+        if tb > 0.0:    # brake: Coulomb on the HSS; inside the stick band it holds up to its torque
+            if w_g > self.w_stick:
+                net_g -= tb
+            elif w_g < -self.w_stick:
+                net_g += tb
+            elif abs(net_g) <= tb:
+                return dw_r, -w_g * 50.0, rate, ts, fr
+            else:
+                net_g -= math.copysign(tb, net_g)
+        dw_g = net_g / self.j_g
         return dw_r, dw_g, rate, ts, fr
 
     def step(self, dt_s: float, aero_torque_nm: float, gen_torque_nm: float, t_s: float = 0.0) -> DrivetrainState:

@@ -22,6 +22,10 @@ grid_interface       ``dfig.*``, ``rsc.*``, ``gsc.*``, ``dc_link.*``, ``chopper.
 wind_field           ``turbine.wind.*`` (the turbine scenario's ``WIND_SCHEMA``)         ``turbine.duration_s`` ...
 ==================== ================================================================= ==========================
 
+turbine_controller also gets the scenario's ``supervisor:`` section as ``supervisor.*``
+(:func:`supervisor_schema`); the ``faults`` parameter of both turbine nodes is written by the graph loader
+from :attr:`Resolved.faults`.
+
 Paths (``rotor.blade_file``, ``rotor.airfoil_files``, ``turbine.wind.file``) stay strings; the
 resolver writes them absolute. The scenario's dip section becomes ``grid.dip.*`` as in the batch
 runner. Each node builds the core's own objects from its parameters (:func:`rotor_model`,
@@ -212,6 +216,16 @@ class Resolved:
     wind_mean_m_s: float
     duration_s: float
 
+    @property
+    def faults(self):
+        """The scenario's validated ``faults:`` list (a FaultSchedule)."""
+        return self.scenario.faults
+
+    @property
+    def supervisor(self) -> dict:
+        """The scenario's ``supervisor:`` section (SUPERVISOR_SCHEMA values)."""
+        return self.scenario.supervisor
+
 
 def _scenario(doc: dict, src: str | None):
     from flightwind_ros.turbine import scenario as ts
@@ -299,8 +313,15 @@ def plant_params(r: Resolved) -> dict:
 
 
 def controller_params(r: Resolved) -> dict:
-    """turbine_controller's parameters."""
-    return {**_initial(r), **_rotor(r), **_mechanics(r)}
+    """turbine_controller's parameters (with the supervisor's ``supervisor.*``)."""
+    return {**_initial(r), **_rotor(r), **_mechanics(r), **{f"supervisor.{k}": v for k, v in r.supervisor.items()}}
+
+
+def supervisor_schema() -> ParamSchema:
+    """``supervisor.*``: the supervisory controller's schema, prefixed (turbine_controller)."""
+    from flightwind_ros.turbine.supervisor import SUPERVISOR_SCHEMA
+
+    return _prefixed("supervisor", "supervisor", SUPERVISOR_SCHEMA)
 
 
 def grid_params(r: Resolved) -> dict:

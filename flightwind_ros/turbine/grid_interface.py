@@ -51,21 +51,27 @@ generator's does (set ``dfig.rated_efficiency: 0`` to keep copper losses only).
 """
 from __future__ import annotations
 
+import cmath
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
 from flightwind_ros.core.errors import SimulationError
+from flightwind_ros.core.faults import FaultSchedule, FaultTimeline, record_transitions
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, check_multiple, fail, read_ros_params
 from flightwind_ros.core.paths import config_path
 from flightwind_ros.turbine import converter as conv
 from flightwind_ros.turbine.dfig import (DFIG_PARAMS, DFIGParameters, J2, I2, _check_dfig, operating_point,
                                          real_matrix)
-from flightwind_ros.turbine.grid import GRID_PARAMS, Grid
+from flightwind_ros.turbine.electrical_faults import ELECTRICAL_KINDS_BY_NAME
+from flightwind_ros.turbine.grid import GRID_PARAMS, FrequencyEvent, Grid
 from flightwind_ros.turbine.lvrt import LVRT_PARAMS, LVRTController, LVRTSettings, _check_lvrt, curve_voltage
+from flightwind_ros.turbine.protection import (PROTECTION_PARAMS, RELAYS, DefiniteTimeRelay, FrequencyMeter,
+                                               protection_rows)
+from flightwind_ros.turbine.symmetrical_components import fault_sequences
 
 log = logging.getLogger(__name__)
 
@@ -96,7 +102,7 @@ def _check_rated(v: dict) -> None:
 
 
 GRID_INTERFACE_SCHEMA = ParamSchema(
-    "grid_interface", DFIG_PARAMS + conv.CONVERTER_PARAMS + GRID_PARAMS + LVRT_PARAMS + SIM_PARAMS,
+    "grid_interface", DFIG_PARAMS + conv.CONVERTER_PARAMS + GRID_PARAMS + LVRT_PARAMS + PROTECTION_PARAMS + SIM_PARAMS,
     checks=(_check_dfig, conv._check_converter, _check_lvrt, _check_rated))
 
 DEFAULT_CONFIG = ("turbines", "nrel5mw", "dfig.yaml")
@@ -118,13 +124,15 @@ class _Sampled:
 # thresholds, DC-link loop, stepping options): instances differing only in these share speed tables
 _NON_MATRIX_PREFIXES = ("grid.dip.", "grid.freq.", "grid.voltage_pu", "lvrt.", "chopper.", "dc_link.", "control.",
                         "crowbar.on_", "crowbar.off_", "crowbar.min_on_s", "crowbar.max_on_s",
-                        "crowbar.energy_rating_j", "sim.fast_mode", "sim.settle_s", "sim.log_events",
+                        "crowbar.energy_rating_j", "crowbar.detection_", "protection.", "rsc.trip_delay_s",
+                        "sim.fast_mode", "sim.settle_s", "sim.log_events",
                         "rsc.current_", "rsc.modulation_max", "gsc.current_limit_pu", "gsc.ac_voltage_v",
                         "gsc.lvrt_reactive_support", "gsc.lvrt_reactive_max_pu",
                         "dfig.rated_efficiency", "dfig.stray_load_loss_fraction")
 _TABLES: dict = {}
 _FF_BYPASS_PU = 0.05              # |v_t - v_ff| above which the GSC feed-forward filter is bypassed
 NXI = 16                          # sampled closed-loop state: x(6), z_r, z_f, v_r, v_c, v_ff (2 each)
+_RELAY_EVENTS_MAX = 20            # timeline entries per (fault, relay, stage); the rest are counted only
 _EVENT_LOG_MAX = 100_000          # ~25 s of detailed-mode samples at 4 kHz (~12 MB); later samples are not logged
 
 
@@ -132,6 +140,39 @@ def _lagrange4(u: float):
     """Weights of the cubic through nodes -1, 0, 1, 2 at u in [0, 1)."""
     um, u1, u2 = u + 1.0, u - 1.0, u - 2.0
     return (-u * u1 * u2 / 6.0, um * u1 * u2 / 2.0, -um * u * u2 / 2.0, um * u * u1 / 6.0)
+
+
+_RELAY_TEXT = {"converter_overcurrent": "RSC over-current", "stator_differential": "stator differential",
+               "undervoltage": "under-voltage", "overvoltage": "over-voltage", "underfrequency": "under-frequency",
+               "overfrequency": "over-frequency"}
+_A120 = cmath.exp(2j * math.pi / 3)
+_LEGS = {"a": 0, "b": 1, "c": 2}
+
+
+@dataclass
+class _FaultEffects:
+    """What the electrical faults do during one mechanical step (built by ``GridInterface._prepare_faults``)."""
+
+    active: list = field(default_factory=list)      # active electrical faults (Fault)
+    rotations: list = field(default_factory=list)   # (FrequencyEvent, end_s) of frequency faults started
+    phase_rad: float = 0.0                          # phase jumps
+    dips: list = field(default_factory=list)        # three_phase_dip faults (active or in their recovery ramp)
+    unbalanced: list = field(default_factory=list)  # (V1, V2) per unbalanced dip
+    net: tuple | None = None                        # (rl, ll) of the source's Thevenin equivalent, pu
+    k_source: complex = 1.0                         # source scaling of that equivalent
+    z_fault: complex | None = None                  # stator short-circuit impedance (pu) when one is active
+    rsc_blocked: bool = False
+    gsc_blocked: bool = False
+    leg: tuple | None = None                        # (leg index, device, kind) of an RSC IGBT fault
+    cdc_factor: float = 1.0
+    label: str | None = None
+
+    @property
+    def quiet(self) -> bool:
+        """True when the source and network are constant (fast mode allowed): no fault but a degraded DC
+        capacitor and the phase a finished frequency event left behind."""
+        kinds = {f.kind for f in self.active} - {"dc_capacitor_degradation"}
+        return not kinds and not self.dips and all(math.isfinite(e) for _, e in self.rotations)
 
 
 class SpeedTable:
@@ -250,13 +291,19 @@ class GridInterface:
             tables = _TABLES[tkey] = {
                 "sampled": {cb: SpeedTable(lambda w, cb=cb, gi=self: gi._sampled_block(w, cb), self.bin, self._exact)
                             for cb in (False, True)},
-                "lifted": {}}
+                "lifted": {}, "faults": {}}
         self._sampled_tables = tables["sampled"]
         self._lifted_tables = tables["lifted"]
+        self._fault_tables = tables["faults"]
         self.p_noload_w, self.p_stray_rated_w = self._loss_split()
         self.lvrt = LVRTController(self.lvrt_settings, v["crowbar.on_current_pu"], v["crowbar.off_current_pu"],
                                    v["crowbar.on_dc_v"], v["crowbar.min_on_s"], v["chopper.on_v"],
-                                   v["chopper.off_v"], v["crowbar.max_on_s"])
+                                   v["chopper.off_v"], v["crowbar.max_on_s"], v["crowbar.detection_delay_s"],
+                                   v["chopper.detection_delay_s"])
+        self.lvrt.on_event = self._relay_event
+        self.faults = FaultSchedule((), "turbine")
+        self.timeline = FaultTimeline("grid_interface")
+        self.record_trace = False        # True: keep a per-control-sample trace (self.trace) in detailed mode
         self.t = 0.0
         self._dt_checked = None
         self._reset_state()
@@ -304,33 +351,60 @@ class GridInterface:
         return operating_point(self.p, self.p.slip(w), -v["dfig.rated_torque_nm"] / self.p.t_base_nm, 0.0)
 
     # ------------------------------------------------------------------ network model
-    def continuous_model(self, omega_r_pu: float, crowbar: bool = False):
-        """(A, B, Ct, Dt): dx/dt = A x + B u, v_t = Ct x + Dt u; u = [v_th, v_r, v_c] (d,q each), SI time."""
+    def continuous_model(self, omega_r_pu: float, crowbar: bool = False, rl: float | None = None,
+                         ll: float | None = None):
+        """(A, B, Ct, Dt): dx/dt = A x + B u, v_t = Ct x + Dt u; u = [v_th, v_r, v_c] (d,q each), SI time.
+
+        ``rl``, ``ll``: the source impedance (pu) instead of the grid's (a fault's Thevenin equivalent)."""
         p = self.p
-        ll, lf = self.ll, self.lf
+        rl = self.rl if rl is None else rl
+        ll = self.ll if ll is None else ll
+        lf = self.lf
         m = np.array([[ll + p.ls, p.lm, ll], [p.lm, p.lr, 0.0], [ll, 0.0, ll + lf]])
         rr = p.rr + (self.r_cb if crowbar else 0.0)
-        r = np.array([[self.rl + p.rs, 0.0, self.rl], [0.0, rr, 0.0], [self.rl, 0.0, self.rl + self.rf]])
+        r = np.array([[rl + p.rs, 0.0, rl], [0.0, rr, 0.0], [rl, 0.0, rl + self.rf]])
         w = np.diag([1.0, 1.0 - omega_r_pu, 1.0])
         e = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, -1.0]])
         minv = np.linalg.inv(m)
         a = -p.omega_b * real_matrix(minv @ r + 1j * minv @ w @ m)
         b = p.omega_b * real_matrix(minv @ e)
         sel = np.hstack([I2, np.zeros((2, 2)), I2])           # line current i_s + i_f
-        zl = self.rl * I2 + self.ll * J2
-        ct = -zl @ sel - (self.ll / p.omega_b) * sel @ a
-        dt = np.hstack([I2, np.zeros((2, 4))]) - (self.ll / p.omega_b) * sel @ b
+        zl = rl * I2 + ll * J2
+        ct = -zl @ sel - (ll / p.omega_b) * sel @ a
+        dt = np.hstack([I2, np.zeros((2, 4))]) - (ll / p.omega_b) * sel @ b
         return a, b, ct, dt
 
-    def _sampled_block(self, omega_r_pu: float, crowbar: bool) -> np.ndarray:
-        """Exact one-sample plant (ZOH) at this speed as one (8, 12) block ``[[phi, gam], [ct, dt]]``."""
-        a, b, ct, dt = self.continuous_model(omega_r_pu, crowbar)
+    def _sampled_block(self, omega_r_pu: float, crowbar: bool, net: tuple | None = None) -> np.ndarray:
+        """Exact one-sample plant (ZOH) at this speed as one (8, 12) block ``[[phi, gam], [ct, dt]]``;
+        ``net`` = (rl, ll): another source impedance (a fault's network)."""
+        a, b, ct, dt = self.continuous_model(omega_r_pu, crowbar, *(net or (None, None)))
         n, m = a.shape[0], b.shape[1]
         big = np.zeros((n + m, n + m))
         big[:n, :n] = a
         big[:n, n:] = b
         e = scipy.linalg.expm(big * self.ts)
         return np.vstack([e[:n, :], np.hstack([ct, dt])])
+
+    def _rotating_source_block(self, omega_r_pu: float, crowbar: bool, net: tuple | None = None) -> np.ndarray:
+        """(6, 2) input matrix of a source phasor rotating at ``-2 w_b`` (a negative sequence in this frame)
+        over one sample, exact: ``int_0^Ts e^{A (Ts - s)} B_th R(-2 w_b s) ds`` (the top-right block of
+        ``expm([[A, B_th], [0, -2 w_b J]] Ts)``, Van Loan 1978). Multiply by the phasor at the sample start."""
+        a, b, _, _ = self.continuous_model(omega_r_pu, crowbar, *(net or (None, None)))
+        big = np.zeros((8, 8))
+        big[:6, :6] = a
+        big[:6, 6:8] = b[:, 0:2]
+        big[6:8, 6:8] = -2.0 * self.p.omega_b * J2
+        return scipy.linalg.expm(big * self.ts)[:6, 6:8]
+
+    def _fault_table(self, what: str, crowbar: bool, net: tuple | None) -> SpeedTable:
+        """Speed table of a fault network's one-sample plant (``what`` "sampled") or of its rotating-source
+        input matrix ("rotating"), shared like the others."""
+        key = (what, crowbar, net)
+        t = self._fault_tables.get(key)
+        if t is None:
+            f = self._sampled_block if what == "sampled" else self._rotating_source_block
+            t = self._fault_tables[key] = SpeedTable(lambda w, f=f: f(w, crowbar, net), self.bin, self._exact)
+        return t
 
     @staticmethod
     def _split(block: np.ndarray) -> _Sampled:
@@ -463,7 +537,8 @@ class GridInterface:
 
     def interpolation_error(self) -> float:
         """Largest relative midpoint interpolation error of the speed tables used so far."""
-        tabs = list(self._sampled_tables.values()) + list(self._lifted_tables.values())
+        tabs = (list(self._sampled_tables.values()) + list(self._lifted_tables.values())
+                + list(self._fault_tables.values()))
         return max(t.max_midpoint_error for t in tabs)
 
     # ------------------------------------------------------------------ state
@@ -491,14 +566,207 @@ class GridInterface:
         self._lvrt_start_t = None
         self._vt_end = None
         self._step_extremes = [math.inf, -math.inf, math.inf, -math.inf]
+        v = self.values
+        self.relays = {
+            "converter_overcurrent": DefiniteTimeRelay("converter_overcurrent", self.ir_trip, v["rsc.trip_delay_s"]),
+            "stator_differential": DefiniteTimeRelay("stator_differential", v["protection.differential_pu"],
+                                                     v["protection.differential_delay_s"]),
+            "undervoltage": DefiniteTimeRelay("undervoltage", v["protection.undervoltage_pu"],
+                                              v["protection.undervoltage_delay_s"], above=False),
+            "overvoltage": DefiniteTimeRelay("overvoltage", v["protection.overvoltage_pu"],
+                                             v["protection.overvoltage_delay_s"]),
+            "underfrequency": DefiniteTimeRelay("underfrequency", v["protection.underfrequency_hz"],
+                                                v["protection.frequency_delay_s"], above=False),
+            "overfrequency": DefiniteTimeRelay("overfrequency", v["protection.overfrequency_hz"],
+                                               v["protection.frequency_delay_s"]),
+            # measurement: control-window RMS minus (curve - 0.05 pu); acts below zero
+            "lvrt_curve": DefiniteTimeRelay("lvrt_curve", 0.0, v["protection.lvrt_curve_delay_s"], above=False),
+        }
+        self.freq_meter = FrequencyMeter(self.p.f_hz, v["protection.frequency_window_s"])
+        self.i_differential_pu = 0.0
+        self.theta_slip = 0.0            # rotor phase-a axis seen from the synchronous frame (rad)
+        self._fx = None                  # _FaultEffects of the current step (None: no fault)
+        self._t_prev_step = None
+        self._last_fault_label = None
+        self._relay_event_counts = {}
+        self.trace = []
+
+    # ------------------------------------------------------------------ faults and protection
+    def set_faults(self, schedule: FaultSchedule, timeline: FaultTimeline | None = None) -> None:
+        """Apply the electrical faults of ``schedule`` (kinds of :mod:`.electrical_faults`; others are ignored)
+        and write their injected/cleared transitions and the relays' detections and actions into ``timeline``
+        (default: keep ``self.timeline``). A fault acts from the first step whose start time it covers. Called
+        mid-run (an on-demand injection), faults already active are not recorded as injected again."""
+        self.faults = schedule
+        if timeline is not None:
+            self.timeline = timeline
+
+    def relay_delays(self) -> dict:
+        """Relay name -> configured detection delay (s) (see :mod:`.protection`)."""
+        return {name: (self.values[d] if d else 0.0) for name, (_, d, _) in RELAYS.items()}
+
+    def protection_rows(self) -> list[dict]:
+        """The protection-table rows of this run (:func:`.protection.protection_rows`)."""
+        return protection_rows(self.faults, self.timeline, self.relay_delays(), self.ts)
+
+    def _prepare_faults(self, t: float) -> None:
+        """Set ``self._fx``, the electrical faults' effects at ``t`` (None without any)."""
+        fx = self._fault_effects(t)
+        if fx is not None and fx.active:
+            self._last_fault_label = (fx.label, max(f.end_s for f in fx.active))
+        self._fx = fx
+
+    def _fault_effects(self, t: float) -> _FaultEffects | None:
+        """What the electrical faults do at ``t`` (a step starting there keeps it for the whole step)."""
+        fx = None
+        tol = 1e-9
+        for f in self.faults:
+            if f.kind not in ELECTRICAL_KINDS_BY_NAME or t < f.start_s - tol:
+                continue
+            on = f.active(t)
+            kind = f.kind
+            if kind in ("frequency_step", "frequency_ramp"):
+                fx = fx or _FaultEffects()
+                rocof = f["rocof_hz_per_s"] if kind == "frequency_ramp" else 0.0
+                fx.rotations.append((FrequencyEvent(f.start_s, f["delta_hz"], rocof), f.end_s if not on else math.inf))
+            elif kind == "three_phase_dip" and (on or t < f.end_s + f["recovery_s"] - tol):
+                fx = fx or _FaultEffects()
+                fx.dips.append(f)
+            if not on:
+                continue
+            fx = fx or _FaultEffects()
+            fx.active.append(f)
+            if kind in ("single_phase_ground_dip", "phase_phase_dip"):
+                fx.unbalanced.append(fault_sequences(kind, f["retained_pu"],
+                                                     f["phase"] if kind == "single_phase_ground_dip" else f["phases"]))
+            elif kind == "phase_jump":
+                fx.phase_rad += math.radians(f["angle_deg"])
+            elif kind == "islanding":
+                fx.net, fx.k_source = (1.0 / f["local_load_pu"], 0.0), 0.0
+            elif kind == "stator_short_circuit":
+                # Thevenin equivalent of source + line with the fault branch at the terminals (fundamental
+                # frequency; exact in time when the fault's X/R equals the line's)
+                phi = math.atan(f["x_over_r"]) if f["x_over_r"] > 0 else 0.0
+                zk = f["impedance_pu"] * cmath.exp(1j * phi)
+                zl = complex(self.rl, self.ll)
+                zeq = zl * zk / (zl + zk)
+                fx.net, fx.k_source, fx.z_fault = (zeq.real, zeq.imag), zk / (zl + zk), zk
+            elif kind == "converter_trip":
+                fx.rsc_blocked |= f["converters"] in ("rsc", "both")
+                fx.gsc_blocked |= f["converters"] in ("gsc", "both")
+            elif kind in ("igbt_short", "igbt_open"):
+                fx.leg = (_LEGS[f["leg"]], f["device"], kind)
+            elif kind == "dc_capacitor_degradation":
+                fx.cdc_factor *= f["capacitance_factor"]
+        if fx is not None and fx.active:
+            # a relay's action is attributed to the latest of the active faults
+            fx.label = max(fx.active, key=lambda f: (f.start_s, f.index)).label
+        return fx
+
+    def _source(self, t: float) -> tuple[complex, complex, complex]:
+        """(positive part, negative-sequence part, total before the fault network's scaling) of the source
+        phasor at ``t`` in the nominal-frequency frame (pu). The negative sequence rotates at ``-2 w_b``."""
+        vd, vq = self.grid.source_dq(t)
+        pos = complex(vd, vq)
+        fx = self._fx
+        if fx is None:
+            return pos, 0j, pos
+        th = fx.phase_rad
+        for ev, end in fx.rotations:
+            th += ev.phase_rad(min(t, end))
+        if th:
+            pos *= cmath.exp(1j * th)
+        for f in fx.dips:
+            r = f["retained_pu"]
+            if f["recovery_s"] > 0.0 and t >= f.end_s - 1e-9:     # recovery ramp after the retained interval
+                r += (1.0 - r) * min(1.0, (t - f.end_s) / f["recovery_s"])
+            pos *= r
+        v2 = 0j
+        for s1, s2 in fx.unbalanced:
+            v2 += pos * s2
+            pos *= s1
+        neg = v2.conjugate() * cmath.exp(-2j * self.p.omega_b * t) if v2 else 0j
+        k = fx.k_source
+        return k * pos, k * neg, pos + neg
+
+    def source_dq(self, t: float) -> tuple[float, float]:
+        """Source phasor (d, q), pu, with the active faults (the grid's own dips and frequency events too)."""
+        pos, neg, _ = self._source(t)
+        v = pos + neg
+        return v.real, v.imag
+
+    def _event_label(self) -> str | None:
+        """The fault a relay's action is attributed to: the latest active one, or one cleared less than 1 s ago."""
+        if self._fx is not None and self._fx.label:
+            return self._fx.label
+        if self._last_fault_label and self.t - self._last_fault_label[1] < 1.0:
+            return self._last_fault_label[0]
+        return None
+
+    def _relay_event(self, t: float, relay: str, stage: str, detail: str) -> None:
+        label = self._event_label() or relay
+        key = (label, relay, stage)
+        n = self._relay_event_counts.get(key, 0) + 1
+        self._relay_event_counts[key] = n
+        if n <= _RELAY_EVENTS_MAX:
+            self.timeline.record(t, label, stage, f"{relay}: {detail}")
+        elif n == _RELAY_EVENTS_MAX + 1:
+            # a chopper cycling for minutes would flood the timeline
+            self.timeline.record(t, label, "note", f"{relay}: further {stage} events not recorded")
+
+    def _check_relays(self, t: float, i_conv_pu: float, v_pu: float, f_hz: float) -> str | None:
+        """Feed the trip relays one sample; returns the trip reason of the first that acts (None: none)."""
+        for name, val, unit in (("converter_overcurrent", i_conv_pu, "pu"),
+                                ("stator_differential", self.i_differential_pu, "pu"),
+                                ("undervoltage", v_pu, "pu"), ("overvoltage", v_pu, "pu"),
+                                ("underfrequency", f_hz, "Hz"), ("overfrequency", f_hz, "Hz")):
+            r = self.relays[name]
+            st = r.update(t, val)
+            if st is None or st == "reset":
+                continue
+            what = f"{val:.3f} {unit} {'>' if r.above else '<'} {r.threshold:g} {unit}"
+            if st == "detected" or r.pickup_t == t:
+                self._relay_event(t, name, "detected", what)
+            if st == "acted":
+                reason = f"{_RELAY_TEXT[name]} {what} for {r.delay_s * 1e3:g} ms"
+                self._relay_event(t, name, "protection", RELAYS[name][2] + f" ({reason})")
+                return reason
+        return None
+
+    def _leg_fault_voltage(self, v_cmd: complex, i_r: complex) -> complex:
+        """Rotor voltage (pu, synchronous frame) the RSC applies with one faulted IGBT (averaged over a PWM
+        period): the pole voltages of the three legs (SVPWM common mode), the faulted leg's replaced by the
+        DC rail it is clamped to (``igbt_short``; ``igbt_open``: the opposite rail, through the other device's
+        diode, while the phase current needs the open device), then back to the space vector (the rotor's
+        isolated neutral removes the common mode)."""
+        k, device, kind = self._fx.leg
+        rot = cmath.exp(1j * self.theta_slip)              # synchronous -> rotor frame
+        vrf = v_cmd * rot
+        ph = [(vrf * _A120 ** (-j)).real for j in range(3)]
+        cm = -0.5 * (max(ph) + min(ph))
+        pole = [x + cm for x in ph]
+        e_half = self._vr_max() * math.sqrt(3.0) / (2.0 * self.m_max)    # V_dc / 2 in pu of the rotor base
+        i_k = (i_r * rot * _A120 ** (-k)).real
+        if kind == "igbt_short":
+            pole[k] = e_half if device == "upper" else -e_half
+        elif device == "upper" and i_k > 0.0:
+            pole[k] = -e_half
+        elif device == "lower" and i_k < 0.0:
+            pole[k] = e_half
+        v = (2.0 / 3.0) * (pole[0] + pole[1] * _A120 + pole[2] * _A120 * _A120)
+        return v / rot
 
     def _key(self, omega_gen_rad_s: float) -> int:
         """Nearest speed-node index (for :meth:`closed_loop_matrices`)."""
         return int(round(self.p.omega_r_pu(omega_gen_rad_s) / self.bin))
 
-    def _sampled_at(self, omega_gen_rad_s: float, crowbar: bool) -> _Sampled:
-        """One-sample plant at this generator speed (cubic between the cached speed nodes)."""
-        return self._split(self._sampled_tables[crowbar](self.p.omega_r_pu(omega_gen_rad_s)))
+    def _sampled_at(self, omega_gen_rad_s: float, crowbar: bool, net: tuple | None = None) -> _Sampled:
+        """One-sample plant at this generator speed (cubic between the cached speed nodes); ``net``: a
+        fault's source impedance."""
+        w = self.p.omega_r_pu(omega_gen_rad_s)
+        if net is None:
+            return self._split(self._sampled_tables[crowbar](w))
+        return self._split(self._fault_table("sampled", crowbar, net)(w))
 
     def _lifted_at(self, omega_gen_rad_s: float, n: int):
         """(F^n, G_n) at this generator speed (cubic between the cached speed nodes)."""
@@ -591,7 +859,9 @@ class GridInterface:
                 break
         self._set_xi(xi)
         self.dc_int_w = p_pi * self.p.s_base_va
-        self.lvrt.reset(abs(self._vt(key, xi)))
+        vt0 = self._vt(key, xi)
+        self.lvrt.reset(abs(vt0))
+        self.freq_meter.push(t_s, vt0)
         return self._outputs(omega_gen_rad_s, key)
 
     def _xi(self):
@@ -606,11 +876,11 @@ class GridInterface:
         self.vff = xi[14:16].copy()
 
     def _vt(self, omega_gen_rad_s: float, xi=None, vth=None, crowbar: bool = False) -> complex:
-        s = self._sampled_at(omega_gen_rad_s, crowbar)
+        s = self._sampled_at(omega_gen_rad_s, crowbar, self._fx.net if self._fx is not None else None)
         if xi is None:
             xi = self._xi()
         if vth is None:
-            vth = self.grid.source_dq(self.t)
+            vth = self.source_dq(self.t)
         u = np.array([vth[0], vth[1], xi[10], xi[11], xi[12], xi[13]])
         v = s.ct @ xi[0:6] + s.dt @ u
         return complex(v[0], v[1])
@@ -641,6 +911,10 @@ class GridInterface:
             self._dt_checked = dt_s
         if t_s is not None:
             self.t = t_s
+        if self.faults:
+            record_transitions(self.faults, self.timeline, self._t_prev_step, self.t, tuple(ELECTRICAL_KINDS_BY_NAME))
+            self._t_prev_step = self.t
+            self._prepare_faults(self.t)
         key = omega_gen_rad_s
         self._vt_end = None
         self._step_extremes = [math.inf, -math.inf, math.inf, -math.inf]
@@ -650,7 +924,9 @@ class GridInterface:
             self.t += dt_s
             return self._outputs(omega_gen_rad_s, key)
         t_end = self.t + n * self.ts
+        fx_end = self._fault_effects(t_end) if self.faults else None
         use_fast = (self.fast_enabled and not self.crowbar and not self.chopper and not self.lvrt.active
+                    and (self._fx is None or self._fx.quiet) and (fx_end is None or fx_end.quiet)
                     and self.grid.is_quiet(self.t, t_end + self.ts) and self.t - self._last_event_t >= self.settle_s)
         done = False
         if use_fast:
@@ -661,6 +937,8 @@ class GridInterface:
         else:
             self.mode = "fast"
         self.t = t_end
+        if self.faults and not self.tripped:
+            self._prepare_faults(t_end)        # the outputs at t_end see the faults acting from there
         if not np.all(np.isfinite(self.x)):
             raise SimulationError(f"electrical state not finite at t = {self.t:.4f} s: x = {self.x}")
         return self._outputs(omega_gen_rad_s, key)
@@ -668,7 +946,7 @@ class GridInterface:
     def _fast_step(self, key: float, n: int, te: float) -> bool:
         m = self._lifted_table(n)(self.p.omega_r_pu(key))     # [[F^n, G_n], [H, D, 0]]
         xi0 = self._xi()
-        vth = self.grid.source_dq(self.t)
+        vth = self.source_dq(self.t)
         z = np.empty(NXI + 6)
         z[:NXI] = xi0
         z[NXI], z[NXI + 1] = vth
@@ -689,10 +967,12 @@ class GridInterface:
             (complex(xi0[10], xi0[11]) * complex(xi0[2], -xi0[3])).real
         p1 = (complex(xi1[12], xi1[13]) * complex(xi1[4], -xi1[5])).real - \
             (complex(xi1[10], xi1[11]) * complex(xi1[2], -xi1[3])).real
-        energy = 0.5 * self.cdc * self.vdc ** 2 + 0.5 * (p0 + p1) * self.p.s_base_va * dt
-        self.vdc = math.sqrt(max(2 * energy / self.cdc, 0.0))
+        cdc = self.cdc * (self._fx.cdc_factor if self._fx is not None else 1.0)
+        energy = 0.5 * cdc * self.vdc ** 2 + 0.5 * (p0 + p1) * self.p.s_base_va * dt
+        self.vdc = math.sqrt(max(2 * energy / cdc, 0.0))
         self._dc_pi(dt, integrate=True)
         self._set_xi(xi1)
+        self.theta_slip = (self.theta_slip + (1.0 - self.p.omega_r_pu(key)) * self.p.omega_b * dt) % (2.0 * math.pi)
         z[:NXI] = xi1
         v1 = hv @ z[:NXI + 2]
         self._vt_end = complex(v1[0], v1[1])
@@ -701,14 +981,23 @@ class GridInterface:
         self.peak_converter_current_pu = max(self.peak_converter_current_pu, ir)
         self.peak_rotor_current_pu = max(self.peak_rotor_current_pu, ir)
         self.p_chop_w = 0.0
-        if self.vdc > self.vdc_trip:
-            self._trip(f"DC over-voltage {self.vdc:.0f} V")
+        self.freq_meter.push(self.t + dt, self._vt_end)
+        reason = self._check_relays(self.t + dt, ir, self.lvrt.fast.value, self.freq_meter.value)
+        if reason is not None:
+            self.t += dt
+            self._trip(reason, None)
+        elif self.vdc > self.vdc_trip:
+            self._trip(f"DC over-voltage {self.vdc:.0f} V", "dc_overvoltage")
         return True
 
-    def _trip(self, reason: str):
+    def _trip(self, reason: str, relay: str | None):
+        """Disconnect the turbine (stator breaker and converters open); ``relay``: the protection that acted,
+        recorded in the timeline (None: already recorded by it)."""
         self.tripped = True
         self.trip_reason = f"{reason} at t = {self.t:.4f} s"
         log.warning("grid interface tripped: %s", self.trip_reason)
+        if relay is not None:
+            self._relay_event(self.t, relay, "protection", f"turbine trip ({reason})")
         self.x[:] = 0.0
         self.wr[:] = 0.0
         self.wc[:] = 0.0
@@ -736,20 +1025,29 @@ class GridInterface:
         lv = self.lvrt
         log_rows = self.event_log if self.log_events else None
         r_cb_w = self.r_cb * sbase
+        fx = self._fx
+        net = fx.net if fx is not None else None
+        rot_in = {}
+        cdc = self.cdc * (fx.cdc_factor if fx is not None else 1.0)
+        dtheta = (1.0 - wr_pu) * p.omega_b * ts
+        trace = self.trace if self.record_trace else None
         for _ in range(n):
-            vth = self.grid.source_dq(t)
+            v_pos, v_neg, v_pre = self._source(t)
+            vsrc = v_pos + v_neg
             s = plants.get(self.crowbar)
             if s is None:
-                s = plants[self.crowbar] = self._sampled_at(key, self.crowbar)
-            u = np.array([vth[0], vth[1], wr.real, wr.imag, wc.real, wc.imag])
+                s = plants[self.crowbar] = self._sampled_at(key, self.crowbar, net)
+            u = np.array([vsrc.real, vsrc.imag, wr.real, wr.imag, wc.real, wc.imag])
             vtv = s.ct @ x + s.dt @ u
             vt = complex(vtv[0], vtv[1])
             vt_mag = abs(vt)
             active = lv.measure(t, vt_mag, ts)
+            f_hz = self.freq_meter.push(t, vt)
             if active and self._lvrt_start_t is None:
                 self._lvrt_start_t = t
             if not active:
                 self._lvrt_start_t = None
+                self.relays["lvrt_curve"].release()
             i_s = complex(x[0], x[1])
             i_r = complex(x[2], x[3])
             i_f = complex(x[4], x[5])
@@ -769,24 +1067,37 @@ class GridInterface:
                 ext[3] = te_nm
             if log_rows is not None and len(log_rows) < _EVENT_LOG_MAX:
                 il = (i_s + i_f) * vt.conjugate()
-                log_rows.append((t, math.hypot(vth[0], vth[1]), vt_mag, il.imag / vt_mag if vt_mag > 1e-3 else 0.0,
+                log_rows.append((t, abs(vsrc), vt_mag, il.imag / vt_mag if vt_mag > 1e-3 else 0.0,
                                  ir_mag, self.crowbar))
             was_cb = self.crowbar
             self.crowbar, self.chopper = lv.protection(t, ir_mag, self.vdc)
-            if active or self.crowbar or self.chopper:
+            if fx is not None and fx.rsc_blocked:
+                self.crowbar = True                 # gates blocked: the rotor current flows in the crowbar
+            if active or self.crowbar or self.chopper or (fx is not None and not fx.quiet):
                 self._last_event_t = t
             self.peak_rotor_current_pu = max(self.peak_rotor_current_pu, ir_mag)
             if not self.crowbar:
                 self.peak_converter_current_pu = max(self.peak_converter_current_pu, ir_mag)
-                if ir_mag > self.ir_trip:
-                    self.t = t
-                    self._trip(f"RSC over-current {ir_mag:.2f} pu")
-                    return
+            if fx is not None and fx.z_fault is not None:
+                # current into the fault at the terminals (what the stator differential relay sees):
+                # line current from the source (phasor through the grid impedance) minus the machine's
+                self.i_differential_pu = abs((v_pre - vt) / complex(self.rl, self.ll) - (i_s + i_f))
+            else:
+                self.i_differential_pu = 0.0
+            reason = self._check_relays(t, 0.0 if self.crowbar else ir_mag, lv.fast.value, f_hz)
+            if reason is not None:
+                self.t = t
+                self._trip(reason, None)
+                return
             if self._lvrt_start_t is not None:
                 vcurve = curve_voltage(t - self._lvrt_start_t, self.lvrt_settings)
-                if lv.fast.value < vcurve - 0.05:
+                st = self.relays["lvrt_curve"].update(t, lv.fast.value - (vcurve - 0.05))
+                if st == "detected" or (st == "acted" and self.relays["lvrt_curve"].delay_s <= 0.0):
+                    self._relay_event(t, "lvrt_curve", "detected", f"{lv.fast.value:.3f} pu, 0.05 pu below the "
+                                      f"curve's {vcurve:.3f} pu")
+                if st == "acted":
                     self.t = t
-                    self._trip(f"under-voltage {lv.fast.value:.2f} pu below the ride-through curve")
+                    self._trip(f"under-voltage {lv.fast.value:.2f} pu below the ride-through curve", "lvrt_curve")
                     return
             if was_cb and not self.crowbar:
                 zr = 0j
@@ -795,6 +1106,10 @@ class GridInterface:
             err_v = self.vdc_ref - self.vdc
             p_pi = (self.dc_gains.kp * err_v + self.dc_int_w) / sbase
             ir_ref, if_ref = self._refs(x, vt, te, active, p_pi)
+            if fx is not None and fx.gsc_blocked:
+                # gates blocked with V_dc above the AC peak: the diode bridge stops conducting; modelled as the
+                # filter current driven to zero (at the current loop's ~1 ms, shorter than the diodes' half cycle)
+                if_ref = 0j
             # RSC
             if self.crowbar:
                 wr_new = 0j
@@ -808,7 +1123,7 @@ class GridInterface:
                     v_cmd *= vmax / abs(v_cmd)
                 else:
                     zr += ts * e_r
-                wr_new = v_cmd
+                wr_new = self._leg_fault_voltage(v_cmd, i_r) if fx is not None and fx.leg else v_cmd
             # GSC
             e_f = if_ref - i_f
             # small-signal filter only: a large voltage step (dip, recovery) or LVRT mode bypasses it, else
@@ -828,6 +1143,13 @@ class GridInterface:
             if self.crowbar:
                 u[2] = u[3] = 0.0
             x_new = s.phi @ x + s.gam @ u
+            if v_neg:
+                # the negative sequence rotates by -2 w_b Ts within the sample: its exact input matrix instead of
+                # the hold (test_negative_sequence_stepping_error)
+                g = rot_in.get(self.crowbar)
+                if g is None:
+                    g = rot_in[self.crowbar] = self._fault_table("rotating", self.crowbar, net)(wr_pu)
+                x_new += g @ np.array([v_neg.real, v_neg.imag]) - s.gam[:, 0:2] @ np.array([v_neg.real, v_neg.imag])
             # DC link (trapezoid on the currents, applied voltages constant over the sample)
             ir1 = complex(x_new[2], x_new[3])
             if1 = complex(x_new[4], x_new[5])
@@ -839,16 +1161,19 @@ class GridInterface:
             pg = (wc * (0.5 * (i_f + if1)).conjugate()).real
             self.p_chop_w = conv.chopper_power_w(self.vdc, self.r_ch, self.chopper)
             self.e_chop_j += self.p_chop_w * ts
-            energy = 0.5 * self.cdc * self.vdc ** 2 + ((pg - pr) * sbase - self.p_chop_w) * ts
-            self.vdc = math.sqrt(max(2 * energy / self.cdc, 0.0))
+            if trace is not None:
+                trace.append((t, vt, i_s, i_r, i_f, te_nm, self.vdc, self.crowbar, self.theta_slip, pg - pr))
+            energy = 0.5 * cdc * self.vdc ** 2 + ((pg - pr) * sbase - self.p_chop_w) * ts
+            self.vdc = math.sqrt(max(2 * energy / cdc, 0.0))
             self.dc_int_w += self.dc_gains.ki * err_v * ts
             x = x_new
             wr, wc = wr_new, wc_new
             t += ts
+            self.theta_slip = (self.theta_slip + dtheta) % (2.0 * math.pi)
             if self.vdc > self.vdc_trip:
                 self.x = x
                 self.t = t
-                self._trip(f"DC over-voltage {self.vdc:.0f} V")
+                self._trip(f"DC over-voltage {self.vdc:.0f} V", "dc_overvoltage")
                 return
         self.x = x
         self.wr[:] = (wr.real, wr.imag)
@@ -896,7 +1221,9 @@ class GridInterface:
             "p_grid_min_w": min(ext[0], p_grid), "p_grid_max_w": max(ext[1], p_grid),
             "torque_em_min_nm": min(ext[2], torque), "torque_em_max_nm": max(ext[3], torque),
             "p_mech_w": p_mech, "p_loss_extra_w": p_extra, "p_chopper_w": self.p_chop_w,
-            "v_grid_pu": vt_mag, "v_rms_pu": self.lvrt.rms.value, "v_source_pu": self.grid.magnitude_pu(self.t),
+            "v_grid_pu": vt_mag, "v_rms_pu": self.lvrt.rms.value,
+            "v_source_pu": self.grid.magnitude_pu(self.t) if self._fx is None else abs(self._source(self.t)[2]),
+            "frequency_hz": self.freq_meter.value, "i_differential_pu": self.i_differential_pu,
             "i_rotor_pu": abs(i_r), "i_rotor_a": abs(i_r) * p.i_base_rms / p.turns_ratio,
             "i_converter_pu": 0.0 if self.crowbar else abs(i_r), "e_crowbar_j": self.e_crowbar_j,
             "i_stator_pu": abs(i_s), "i_q_pu": rel.imag, "i_d_pu": -rel.real,

@@ -132,7 +132,7 @@ def _harmonics(args) -> int:
     r.pop("_series")
     r["out"] = str(out)
     r["files"] = files
-    from flightwind_ros.cli import to_json
+    from flightwind_ros.core.jsonio import to_json
 
     (out / "harmonics.json").write_text(json.dumps(json.loads(to_json(r)), indent=2), encoding="utf-8")
     emit(args, r, _text)

@@ -169,8 +169,12 @@ class LVRTController:
 
     def __init__(self, settings: LVRTSettings, crowbar_on_current_pu: float, crowbar_off_current_pu: float,
                  crowbar_on_dc_v: float, crowbar_min_on_s: float, chopper_on_v: float, chopper_off_v: float,
-                 crowbar_max_on_s: float = math.inf):
+                 crowbar_max_on_s: float = math.inf, crowbar_delay_s: float = 0.0, chopper_delay_s: float = 0.0):
         self.s = settings
+        # detection delays (definite time, see turbine/protection.py); on_event(t, relay, stage, detail)
+        # hears each pick-up and action
+        self.cb_delay, self.ch_delay = crowbar_delay_s, chopper_delay_s
+        self.on_event = None
         self.cb_on_i, self.cb_off_i = crowbar_on_current_pu, crowbar_off_current_pu
         self.cb_on_v, self.cb_min_on, self.cb_max_on = crowbar_on_dc_v, crowbar_min_on_s, crowbar_max_on_s
         self.ch_on_v, self.ch_off_v = chopper_on_v, chopper_off_v
@@ -187,6 +191,8 @@ class LVRTController:
         self.crowbar_on = False
         self.chopper_on = False
         self._cb_since = -math.inf
+        self._cb_pickup = None
+        self._ch_pickup = None
         self._recovered_since = None
         self.activations = 0
         self.crowbar_firings = 0
@@ -217,22 +223,47 @@ class LVRTController:
         return reactive_current_law(self.fast.value, self.s, iq0_pu)
 
     def protection(self, t: float, i_rotor_pu: float, v_dc_v: float) -> tuple[bool, bool]:
-        """Crowbar and chopper states from the rotor current and DC voltage (with hysteresis)."""
+        """Crowbar and chopper states from the rotor current and DC voltage (with hysteresis and each one's
+        detection delay: the condition must hold that long before it switches on)."""
         if self.use_crowbar:
-            if not self.crowbar_on and (i_rotor_pu > self.cb_on_i or v_dc_v > self.cb_on_v):
-                self.crowbar_on = True
-                self.crowbar_firings += 1
-                self._cb_since = t
+            over = i_rotor_pu > self.cb_on_i or v_dc_v > self.cb_on_v
+            if not self.crowbar_on and over:
+                if self._cb_pickup is None:
+                    self._cb_pickup = t
+                    self._event(t, "crowbar", "detected", f"rotor current {i_rotor_pu:.2f} pu (> "
+                                f"{self.cb_on_i:g}) or DC {v_dc_v:.0f} V (> {self.cb_on_v:g})")
+                if t - self._cb_pickup >= self.cb_delay - 1e-9:
+                    self.crowbar_on = True
+                    self.crowbar_firings += 1
+                    self._cb_since = t
+                    self._cb_pickup = None
+                    self._event(t, "crowbar", "protection", f"fired at rotor current {i_rotor_pu:.2f} pu, DC "
+                                f"{v_dc_v:.0f} V")
+            elif not self.crowbar_on:
+                self._cb_pickup = None
             elif self.crowbar_on and v_dc_v < self.cb_on_v and (
                     (t - self._cb_since >= self.cb_min_on and i_rotor_pu < self.cb_off_i)
                     or t - self._cb_since >= self.cb_max_on):
                 self.crowbar_on = False
         if self.use_chopper:
             if v_dc_v > self.ch_on_v:
-                self.chopper_on = True
-            elif v_dc_v < self.ch_off_v:
-                self.chopper_on = False
+                if not self.chopper_on:
+                    if self._ch_pickup is None:
+                        self._ch_pickup = t
+                        self._event(t, "dc_chopper", "detected", f"DC {v_dc_v:.0f} V > {self.ch_on_v:g} V")
+                    if t - self._ch_pickup >= self.ch_delay - 1e-9:
+                        self.chopper_on = True
+                        self._ch_pickup = None
+                        self._event(t, "dc_chopper", "protection", f"on at DC {v_dc_v:.0f} V")
+            else:
+                self._ch_pickup = None
+                if v_dc_v < self.ch_off_v:
+                    self.chopper_on = False
         return self.crowbar_on, self.chopper_on
+
+    def _event(self, t: float, relay: str, stage: str, detail: str) -> None:
+        if self.on_event is not None:
+            self.on_event(t, relay, stage, detail)
 
 
 def judge_ride_through(t_s, v_pu, tripped, iq_pu, dip_start_s: float, s: LVRTSettings,

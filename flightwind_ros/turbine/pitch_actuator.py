@@ -7,6 +7,10 @@ and θ held between the end stops (v zeroed against a stop). Small steps follow 
 second-order response (overshoot exp(−πζ/sqrt(1−ζ²)), 4.6 % at ζ = 0.7); large steps ramp at the
 rate limit. Default ω_n = 2π·5 Hz from the seed's inner-loop bandwidth requirement (≥ 5 Hz).
 
+A blade can be faulted (:meth:`PitchActuator.set_blade_fault`, from
+:mod:`flightwind_ros.turbine.mechanical_faults`): stuck, running away at a fixed rate, or slow (its own
+bandwidth and rate limit).
+
 Angles in rad inside; the parameter file gives degrees. Integrated with RK4 in sub-steps of
 at most 0.2/ω_n so the servo stays accurate at the controller's 10 ms step.
 
@@ -31,6 +35,8 @@ class PitchActuator:
         self.n_blades = int(n_blades)
         self.theta = [self.lo] * self.n_blades
         self.rate = [0.0] * self.n_blades
+        #: per blade: None (healthy) or a fault mode set by set_blade_fault
+        self.blade_fault: list = [None] * self.n_blades
 
     @classmethod
     def from_params(cls, params) -> "PitchActuator":
@@ -48,8 +54,16 @@ class PitchActuator:
         """Collective (mean) blade pitch, rad."""
         return sum(self.theta) / self.n_blades
 
-    def _one(self, th: float, v: float, u: float, dt: float, nsub: int):
-        wn2, c, r = self.wn * self.wn, 2.0 * self.zeta * self.wn, self.rate_max
+    def set_blade_fault(self, blade: int, mode: tuple | None) -> None:
+        """Fault mode of blade ``blade`` (0-based) from the next step: None (healthy), ``("stuck",)`` (holds
+        its angle), ``("runaway", rate_rad_s)`` (moves at that signed rate to a stop, ignoring its command),
+        ``("slow", omega_n_rad_s, rate_limit_rad_s)`` (the servo with that bandwidth and rate limit)."""
+        self.blade_fault[blade] = mode
+
+    def _one(self, th: float, v: float, u: float, dt: float, nsub: int, wn: float | None = None,
+             rate_max: float | None = None):
+        wn = self.wn if wn is None else wn
+        wn2, c, r = wn * wn, 2.0 * self.zeta * wn, self.rate_max if rate_max is None else rate_max
 
         def f(th, v):
             dth = r if v > r else (-r if v < -r else v)
@@ -86,5 +100,17 @@ class PitchActuator:
         nsub = max(1, int(math.ceil(self.wn * dt_s / 0.2)))
         cmds = [command_rad] * self.n_blades if isinstance(command_rad, (int, float)) else command_rad
         for i in range(self.n_blades):
-            self.theta[i], self.rate[i] = self._one(self.theta[i], self.rate[i], cmds[i], dt_s, nsub)
+            mode = self.blade_fault[i]
+            if mode is None:
+                self.theta[i], self.rate[i] = self._one(self.theta[i], self.rate[i], cmds[i], dt_s, nsub)
+            elif mode[0] == "stuck":
+                self.rate[i] = 0.0
+            elif mode[0] == "runaway":
+                th = min(max(self.theta[i] + mode[1] * dt_s, self.lo), self.hi)
+                self.rate[i] = (th - self.theta[i]) / dt_s
+                self.theta[i] = th
+            else:   # slow: the degraded servo (its own sub-steps for its bandwidth)
+                ns = max(1, int(math.ceil(mode[1] * dt_s / 0.2)))
+                self.theta[i], self.rate[i] = self._one(self.theta[i], self.rate[i], cmds[i], dt_s, ns,
+                                                        mode[1], mode[2])
         return self.theta

@@ -109,6 +109,22 @@ class PitchController:
             p.update(kp_s=gains.kp_s, ki=gains.ki, gain_schedule_kk_deg=gains.kk_deg, gain_table=gains.table)
         return cls(dt_s=params["controller.dt_s"], **p)
 
+    def set_gains(self, kp_s: float, ki: float, gain_schedule_kk_deg: float) -> None:
+        """Live tuning at a sample boundary: new gains at zero pitch (K_P s, K_I) and schedule θ_K (deg).
+
+        Bumpless in the DISCON form: the integral of the speed error is rescaled so that the integral
+        term GK·K_I·I, i.e. the present pitch it holds, is unchanged (the next command differs from the
+        last one only through the new proportional term). The gain-table form runs on its table
+        (``gain_design`` other than ``nrel``): rejected there, as the table is not these parameters.
+        """
+        if self.table is not None:
+            raise ValueError("pitch gains are a designed table (controller.pitch.gain_design is not 'nrel')")
+        held = self.gain_factor(self.command_rad) * self.ki * self.int_err
+        self.kp, self.ki = kp_s, ki
+        self.kk = math.radians(gain_schedule_kk_deg)
+        gk = self.gain_factor(self.command_rad)
+        self.int_err = held / (gk * ki) if ki > 0 else 0.0
+
     def gain_factor(self, pitch_rad: float) -> float:
         """DISCON GK(θ) = 1/(1 + max(θ, 0)/θ_K)."""
         return 1.0 / (1.0 + max(pitch_rad, 0.0) / self.kk)

@@ -198,6 +198,8 @@ class CarrierModulator:
         self._carriers = [carrier_nodes(steps, updates_per_carrier, k) for k in (0, 1)]
         self._prev = np.zeros((3, dead_steps))
         self.overmodulated = 0          # intervals in which a leg reference was clipped to +-1
+        # (leg 0-2, "upper"/"lower", "short"/"open"): one IGBT shorted (conducting always) or stuck open
+        self.device_fault: tuple | None = None
 
     def reset(self) -> None:
         self._prev[:] = 0.0
@@ -223,6 +225,26 @@ class CarrierModulator:
             self._prev = np.concatenate([self._prev, fr], axis=1)[:, -k:].copy()
             out_pos = np.asarray(leg_current if leg_current is not None else np.ones(3), float)[:, None] > 0.0
             fr = np.where(out_pos, np.minimum(fr, shifted), np.maximum(fr, shifted))
+        if self.device_fault is not None:
+            fr = self._faulted(fr, leg_current)
+        return fr
+
+    def _faulted(self, fr: np.ndarray, leg_current) -> np.ndarray:
+        """The faulted leg's on-fractions: a shorted device holds the pole on its rail (the other device's
+        gate pulses would shoot through; the rail wins); an open device cannot carry its polarity, so while
+        the leg current needs it the other device's antiparallel diode puts the pole on the other rail."""
+        leg, device, kind = self.device_fault
+        fr = fr.copy()
+        if kind == "short":
+            fr[leg] = 1.0 if device == "upper" else 0.0
+            return fr
+        if leg_current is None:
+            raise ValueError("an open-device fault needs the leg currents (their sign at the interval start)")
+        i = float(np.asarray(leg_current, float)[leg])
+        if device == "upper" and i > 0.0:
+            fr[leg] = 0.0
+        elif device == "lower" and i < 0.0:
+            fr[leg] = 1.0
         return fr
 
     @staticmethod
@@ -248,15 +270,18 @@ def leg_references(v_volts, v_dc: float) -> np.ndarray:
     return (2.0 / v_dc) * np.real(v[None, ...] * _PHASORS.reshape((3,) + (1,) * v.ndim))
 
 
-def modulate_open_loop(reference, v_dc: float, duration_s: float, settings: PWMSettings, current=None):
+def modulate_open_loop(reference, v_dc: float, duration_s: float, settings: PWMSettings, current=None,
+                       device_fault: tuple | None = None):
     """Modulate a given phase-voltage space vector ``reference(t) -> complex V`` (open loop).
 
     Regular sampling holds ``reference`` at each interval's middle (delay-compensated sample);
     natural sampling evaluates it at every step boundary. ``current(t) -> complex`` (optional) is the
-    output-current space vector whose phase signs, at each interval start, steer the dead time.
+    output-current space vector whose phase signs, at each interval start, steer the dead time (and an
+    open device, ``device_fault`` = (leg, "upper"/"lower", "short"/"open"), see :class:`CarrierModulator`).
     Returns ``(t_start_s, fractions (3, n))`` with one column per step starting at ``t_start_s``.
     """
     mod = CarrierModulator(settings.steps, settings.updates_per_carrier, settings.modulation, settings.dead_steps)
+    mod.device_fault = device_fault
     ts, h, n = settings.interval_s, settings.step_s, settings.steps
     k_total = int(round(duration_s / ts))
     cols = []
@@ -309,7 +334,10 @@ class SwitchedGridInterface:
     """The averaged model's network and controllers with switched (PWM) converters, at a small step.
 
     ``gi`` is a :class:`~flightwind_ros.turbine.grid_interface.GridInterface` whose controller rate
-    equals ``updates_per_carrier x carrier_hz`` (see :meth:`from_config`).
+    equals ``updates_per_carrier x carrier_hz`` (see :meth:`from_config`). ``rsc_mod.device_fault`` =
+    (leg, "upper"/"lower", "short"/"open") runs it with one rotor-side IGBT shorted or stuck open
+    (:meth:`CarrierModulator._faulted`); the controller then needs more than the linear voltage range
+    sooner, which :meth:`run` reports as a SimulationError.
     """
 
     def __init__(self, gi, settings: PWMSettings):
@@ -451,7 +479,8 @@ class SwitchedGridInterface:
                     ref = v_r_dq * rot_slip * complex(math.cos(w_slip * 0.5 * ts), math.sin(w_slip * 0.5 * ts))
                 else:
                     ref = v_r_dq * rot_slip * nodes_slip
-                i_leg = leg_references(complex(x[2], x[3]) * rot_slip, 2.0) if st.dead_steps else None
+                i_leg = (leg_references(complex(x[2], x[3]) * rot_slip, 2.0)
+                         if st.dead_steps or self.rsc_mod.device_fault else None)
                 fr = self.rsc_mod.fractions(leg_references(ref * self.v_base_rotor, vdc), k, i_leg)
                 vr_steps = CarrierModulator.space_vector(fr, vdc) / self.v_base_rotor * rot_slip.conjugate() * mid[0]
                 u[:, 2], u[:, 3] = vr_steps.real, vr_steps.imag

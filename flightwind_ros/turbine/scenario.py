@@ -9,6 +9,11 @@ known section are errors)::
     wind:          model (steady | step | eog | kaimal | kaimal_field | csv) and its parameters
     power_curve:   winds_m_s, settle_s, average_s  (kind = power_curve only)
     grid:          voltage dip for the electrical model (retained voltage, start, duration, recovery)
+    supervisor:    the supervisory controller's trip thresholds, delays and stop sequences
+                   (:data:`~flightwind_ros.turbine.supervisor.SUPERVISOR_SCHEMA`)
+    faults:        a list of faults, each {kind, start_s, duration_s, <its parameters>}, validated by
+                   :data:`~flightwind_ros.turbine.faults.TURBINE_FAULTS` (``flightwind faults list``);
+                   a fault must start before the end of the run
 
 Paths are relative to the scenario file.
 """
@@ -18,7 +23,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from flightwind_ros.core.faults import FaultSchedule
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, fail, read_yaml
+from flightwind_ros.turbine.supervisor import SUPERVISOR_SCHEMA
 
 _P = Param
 
@@ -96,7 +103,7 @@ GRID_SCHEMA = ParamSchema("turbine scenario grid", [
 ])
 
 KNOWN_SECTIONS = {"scenario": SCENARIO_SCHEMA, "wind": WIND_SCHEMA, "power_curve": POWER_CURVE_SCHEMA,
-                  "grid": GRID_SCHEMA}
+                  "grid": GRID_SCHEMA, "supervisor": SUPERVISOR_SCHEMA}
 
 
 @dataclass
@@ -109,6 +116,9 @@ class TurbineScenario:
     grid: dict
     source: Path | None = None
     ignored_sections: list = field(default_factory=list)
+    supervisor: dict = field(default_factory=SUPERVISOR_SCHEMA.defaults)
+    #: the validated ``faults:`` list
+    faults: FaultSchedule = field(default_factory=lambda: FaultSchedule((), "turbine"))
 
     def resolve(self, rel: str) -> Path:
         """A path from the file, relative to the scenario's folder (or to config/scenarios)."""
@@ -123,6 +133,12 @@ class TurbineScenario:
     @property
     def turbine_file(self) -> Path:
         return self.resolve(self.scenario["turbine_file"])
+
+    @property
+    def supervisor_enabled(self) -> bool:
+        """Whether the supervisor runs in the loop (``supervisor.enabled``; auto = when faults are declared)."""
+        e = self.supervisor["enabled"]
+        return e == "on" or (e == "auto" and bool(self.faults))
 
 
 def load_scenario(path: str | os.PathLike) -> TurbineScenario:
@@ -149,13 +165,33 @@ def scenario_from_doc(doc, path: str | os.PathLike) -> TurbineScenario:
             parts[name] = schema.validate(sec)
         except ConfigError as err:
             raise ConfigError(f"{name}.{err.key}", err.value, err.allowed, src) from None
+    faults = _faults(doc.get("faults"), parts["scenario"], src)
     sc = TurbineScenario(parts["scenario"], parts["wind"], parts["power_curve"], parts["grid"], Path(path),
-                         sorted(k for k in doc if k not in KNOWN_SECTIONS))
+                         sorted(k for k in doc if k not in KNOWN_SECTIONS and k != "faults"),
+                         parts["supervisor"], faults)
     try:
         _cross_checks(sc)
     except ConfigError as err:
         raise err.with_source(src) from None
     return sc
+
+
+def _faults(entries, scenario: dict, src: str) -> FaultSchedule:
+    from flightwind_ros.turbine.faults import TURBINE_FAULTS
+
+    if entries and scenario["kind"] != "time":
+        raise ConfigError("faults", f"{len(entries)} fault(s)", "faults need scenario.kind: time", src)
+    return TURBINE_FAULTS.parse(entries, src, scenario["duration_s"])
+
+
+def check_faults_within(schedule: FaultSchedule, duration_s: float, source: str | None = None) -> None:
+    """A run shortened below a fault's start (``--duration``) is refused: that fault would never act."""
+    from flightwind_ros.core.faults import TIME_TOL_S
+
+    for f in schedule:
+        if f.start_s >= duration_s - TIME_TOL_S:
+            raise ConfigError(f"faults[{f.index}].start_s", f.start_s,
+                              f"must be before the end of the run ({duration_s!r} s)", source)
 
 
 def _cross_checks(sc: TurbineScenario) -> None:
@@ -168,6 +204,12 @@ def _cross_checks(sc: TurbineScenario) -> None:
         fail("power_curve.winds_m_s", sc.power_curve["winds_m_s"], "need at least one wind speed")
     if sc.grid["dip_enabled"] and sc.scenario["electrical"] != "averaged":
         fail("grid.dip_enabled", True, "a voltage dip needs scenario.electrical: averaged")
+    if sc.scenario["electrical"] != "averaged":
+        from flightwind_ros.turbine.faults import TURBINE_FAULTS
+
+        for f in sc.faults:
+            if TURBINE_FAULTS[f.kind].applies_in == "grid":
+                fail(f"faults[{f.index}].kind", f.kind, "an electrical fault needs scenario.electrical: averaged")
     if w["model"] == "kaimal_field" and w["grid_height_m"] / 2 >= w["hub_height_m"]:
         fail("wind.grid_height_m", w["grid_height_m"], f"the grid must stay above ground: < 2 x hub height "
              f"({2 * w['hub_height_m']} m)")

@@ -49,6 +49,10 @@ GRID_CHANNELS = ("v_grid_pu", "v_rms_pu", "p_grid_w", "q_grid_var", "i_rotor_pu"
                  "e_crowbar_j")
 #: recorded with a full-field wind: area-weighted wind over the blade stations, blade-1 flapwise root moment
 FIELD_CHANNELS = ("rotor_wind_m_s", "root_flap_moment_nm")
+#: recorded with faults or the supervisor: its state code (supervisor.STATE_CODES), what the controller reads
+#: as generator speed, the HSS brake torque, the generator breaker (1 closed) and each blade's pitch
+FAULT_CHANNELS = ("supervisor_state", "gen_speed_measured_rad_s", "brake_torque_nm", "breaker_closed",
+                  "pitch_blade_1_rad", "pitch_blade_2_rad", "pitch_blade_3_rad")
 
 
 @dataclass
@@ -223,6 +227,29 @@ class TurbineSimulation:
         self.wall_s = 0.0
         self.dip_start_s = None
         self.dip_end_s = None          # end of the reactive-current requirement (voltage back above 0.9 pu)
+        self.faults = None             # FaultSchedule (configure_faults)
+        self.timeline = None
+        self.supervisor = None
+        self._plant_faults = None
+        self._sensor_faults = None
+
+    def configure_faults(self, schedule, supervisor_values: dict | None = None) -> None:
+        """Apply ``schedule`` (a turbine :class:`~flightwind_ros.core.faults.FaultSchedule`) in the loop and
+        run the :class:`~flightwind_ros.turbine.supervisor.Supervisor` (``supervisor_values``: its section;
+        None = no supervisor). Electrical kinds go to the grid model's ``set_faults`` when it has one."""
+        from flightwind_ros.core.faults import FaultTimeline
+        from flightwind_ros.turbine.mechanical_faults import PlantFaults, SensorFaults
+        from flightwind_ros.turbine.supervisor import Supervisor
+
+        self.faults = schedule
+        self.timeline = FaultTimeline("turbine")
+        self._plant_faults = PlantFaults(schedule, self.timeline, self.actuator)
+        self._sensor_faults = SensorFaults(schedule, self.timeline)
+        self.supervisor = (Supervisor.from_params(supervisor_values, self.params, self.timeline)
+                           if supervisor_values is not None else None)
+        grid = getattr(self.generator, "grid", None)
+        if grid is not None and hasattr(grid, "set_faults"):
+            grid.set_faults(schedule, self.timeline)
 
     def initialise(self, op: OperatingPoint | None = None, speed_factor: float = 1.0,
                    pitch_offset_rad: float = 0.0) -> OperatingPoint:
@@ -237,6 +264,8 @@ class TurbineSimulation:
         self.actuator.reset(th)
         self.controller.reset(n * w, op.gen_torque_nm, th, op.wind_m_s)
         self.generator.reset(n * w, op.gen_torque_nm)
+        if self.supervisor is not None:
+            self.supervisor.reset(self.actuator.theta, op.gen_torque_nm)
         if self.unsteady is not None and hasattr(self.unsteady, "reset"):
             self.unsteady.reset(op.wind_m_s, w, th)
         self.t_s = 0.0
@@ -263,6 +292,10 @@ class TurbineSimulation:
         field_rec = {k: np.empty(nrec) for k in FIELD_CHANNELS} if field is not None else {}
         st = dtrain.state
         t0 = self.t_s
+        plant_f, sensor_f, sup = self._plant_faults, self._sensor_faults, self.supervisor
+        with_faults = plant_f is not None
+        fault_rec = {k: np.empty(nrec) for k in FAULT_CHANNELS} if with_faults else {}
+        load, w_meas, tripped, lvrt = 1.0, 0.0, False, False
         ir = 0
         wall0 = time.perf_counter()
         next_report = wall0 + 5.0
@@ -288,16 +321,38 @@ class TurbineSimulation:
             else:
                 q_aero, thrust = aero_tt(v_rel, w_r, pitch)
             w_g = st.omega_gen_rad_s
+            if with_faults:     # the faults this step sees, then what the controller measures (mechanical_faults)
+                load = plant_f.apply(t)
+                sensor_f.record(t)
+                w_meas = sensor_f.gen_speed(t, w_g)
+            else:
+                w_meas = w_g
             if observe is not None:
-                observe(PlantSample(t, tuple(act.theta), w_g, w_r, t_gen, p_elec, v,
+                observe(PlantSample(t, tuple(act.theta), w_meas, w_r, t_gen, p_elec, v,
                                     (tower.v_m_s - v_tower_prev) / dt, st.azimuth_rad))
                 v_tower_prev = tower.v_m_s
-            out = ctrl.step(w_g, pitch, v)
+            if sup is not None:
+                sup.step(t, w_meas, w_r, act.theta, tripped or sensor_f.converter_trip_signal(t), lvrt,
+                         sensor_f.emergency_stop(t))
+                out = sup.output(t, ctrl.step(w_meas, pitch, v) if sup.producing else None)
+            else:
+                out = ctrl.step(w_meas, pitch, v)
             t_gen, p_elec, gout = gen.step(dt, w_g, out.torque_command_nm, t)
+            overridden = False
+            if with_faults:
+                if sup is not None and not sup.breaker_closed:
+                    t_gen = p_elec = 0.0        # generator breaker open: no air-gap torque reaches the shaft
+                    overridden = True
+                elif load != 1.0:
+                    t_gen, p_elec = t_gen * load, p_elec * load
+                    overridden = True
+                if gout is not None:            # the converter's flags, seen by the supervisor next sample
+                    tripped, lvrt = bool(gout.get("tripped", False)), bool(gout.get("lvrt_active", False))
+                dtrain.brake_torque_nm = sup.brake_torque_nm if sup is not None else 0.0
             ts_now = dtrain.shaft_torque_nm
             g_lo, g_hi, p_lo, p_hi = ((gout["torque_em_min_nm"], gout["torque_em_max_nm"], gout["p_grid_min_w"],
                                        gout["p_grid_max_w"]) if gout is not None and "p_grid_max_w" in gout
-                                      else (t_gen, t_gen, p_elec, p_elec))
+                                      and not overridden else (t_gen, t_gen, p_elec, p_elec))
             ext = [min(ext[0], ts_now), max(ext[1], ts_now), min(ext[2], g_lo), max(ext[3], g_hi),
                    min(ext[4], p_lo), max(ext[5], p_hi)]
             if k % self.record_every == 0:
@@ -320,6 +375,13 @@ class TurbineSimulation:
                 (rec["shaft_torque_min_nm"][ir], rec["shaft_torque_max_nm"][ir], rec["gen_torque_min_nm"][ir],
                  rec["gen_torque_max_nm"][ir], rec["power_elec_min_w"][ir], rec["power_elec_max_w"][ir]) = ext
                 ext = [inf, -inf, inf, -inf, inf, -inf]
+                if with_faults:
+                    fault_rec["supervisor_state"][ir] = sup.code if sup is not None else 0.0
+                    fault_rec["gen_speed_measured_rad_s"][ir] = w_meas
+                    fault_rec["brake_torque_nm"][ir] = dtrain.brake_torque_nm
+                    fault_rec["breaker_closed"][ir] = 1.0 if sup is None or sup.breaker_closed else 0.0
+                    for b in range(3):
+                        fault_rec[f"pitch_blade_{b + 1}_rad"][ir] = act.theta[b] if b < act.n_blades else math.nan
                 if field is not None:
                     field_rec["rotor_wind_m_s"][ir] = field.rotor_wind_m_s
                     field_rec["root_flap_moment_nm"][ir] = field.root_flap_nm[0]
@@ -342,6 +404,7 @@ class TurbineSimulation:
         rec = {k: v[:ir] for k, v in rec.items()}
         rec.update({k: v[:ir] for k, v in grid_rec.items()})
         rec.update({k: v[:ir] for k, v in field_rec.items()})
+        rec.update({k: v[:ir] for k, v in fault_rec.items()})
         return rec
 
     def metrics(self, series: dict, simulated_s: float) -> dict:
@@ -364,6 +427,8 @@ class TurbineSimulation:
                                 "root_flap_moment_max_nm": float(np.max(np.abs(flap))),
                                 "root_flap_del_nm": tm.damage_equivalent_load(flap, 10.0, dur),
                                 "root_flap_del_m": 10.0}
+        if self.faults is not None:
+            m["faults"] = self._fault_metrics(series)
         grid = getattr(self.generator, "grid", None)
         if grid is not None and "v_rms_pu" in series:
             m["electrical"] = self._electrical_metrics(series, grid)
@@ -371,6 +436,30 @@ class TurbineSimulation:
                 m["lvrt"] = self._lvrt_verdict(series, grid, m)
         return m
 
+
+    def _fault_metrics(self, series: dict) -> dict:
+        """The ``faults`` section: schedule, timeline and protection table (the supervisor's rows,
+        :func:`~flightwind_ros.turbine.supervisor.protection_rows`, plus the grid model's when it keeps any)."""
+        from flightwind_ros.core.faults import faults_section
+        from flightwind_ros.turbine.supervisor import protection_rows
+
+        rows = []
+        if self.supervisor is not None:
+            rows += protection_rows(self.faults, self.timeline, self.supervisor, series["t_s"],
+                                    series["gen_speed_rad_s"])
+        grid = getattr(self.generator, "grid", None)
+        rows += list(getattr(grid, "protection_rows", lambda: [])()) if grid is not None else []
+        sec = faults_section(self.faults, self.timeline, rows)
+        if self.supervisor is not None:
+            sup = self.supervisor
+            sec["supervisor"] = {"final_state": sup.state, "reason": sup.reason, "t_stop_s": sup.t_stop,
+                                 "t_parked_s": sup.t_parked, "settings": sup.values}
+            if sup.t_stop is not None and sup.t_parked is None:
+                left = float(series["t_s"][-1]) - sup.t_stop
+                if left < sup.values["stop_time_limit_s"]:
+                    sec["supervisor"]["landing"] = (f"not judged: the run ended {left:.2f} s after the stop decision, "
+                                                    f"before stop_time_limit_s ({sup.values['stop_time_limit_s']:g} s)")
+        return sec
 
     @staticmethod
     def _electrical_metrics(series: dict, grid) -> dict:
@@ -445,7 +534,7 @@ def write_series(path_stem, series: dict, fmt: str = "npz") -> Path:
 
 def write_outputs(out_dir, series: dict, metrics: dict, fmt: str = "npz") -> dict:
     """Write ``timeseries.npz`` (or ``.csv``) and ``metrics.json`` to ``out_dir``; returns the paths."""
-    from flightwind_ros.cli import to_json
+    from flightwind_ros.core.jsonio import to_json
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -628,6 +717,9 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
         dur = s["duration_s"] if duration_s is None else duration_s
         dur = check_duration(dur, params["controller.dt_s"], s["record_every"],
                              "duration_s" if duration_s is not None else "scenario.duration_s")
+        from flightwind_ros.turbine.scenario import check_faults_within
+
+        check_faults_within(sc.faults, dur, str(sc.source) if sc.source else None)
     if out_dir:
         check_output_dir(out_dir)
     rotor, table = load_rotor(params)
@@ -713,6 +805,8 @@ def run_scenario(sc, duration_s: float | None = None, out_dir=None, fmt: str = "
         r = g["dip_retained_pu"]
         ramp_below = g["dip_recovery_s"] * max(0.0, 0.9 - r) / (1.0 - r) if r < 1.0 else 0.0
         sim.dip_end_s = g["dip_start_s"] + g["dip_duration_s"] + ramp_below
+    if sc.faults or sc.supervisor_enabled:
+        sim.configure_faults(sc.faults, sc.supervisor if sc.supervisor_enabled else None)
     op = sim.initialise(speed_factor=s["initial_speed_factor"],
                         pitch_offset_rad=math.radians(s["initial_pitch_offset_deg"]))
     setup_s = time.perf_counter() - wall_start

@@ -129,6 +129,24 @@ class GeneratorTorqueController:
         self.wind_f = wind_m_s
         self.i_mppt = 0.0
 
+    def set_constants(self, rgn2_k_nm_per_rad2_s2: float | None = None, max_rate_nm_s: float | None = None,
+                      mppt_speed_kp_nms: float | None = None, mppt_speed_ki_nm: float | None = None) -> None:
+        """Live tuning at a sample boundary: the region-2 (MPPT) gain k (N·m/(rad/s)², HSS), the torque
+        rate limit (N·m/s), the MPPT-table speed PI (N·m·s, N·m); None keeps a value. The curve's derived
+        points (the region-1½ slope, ω_trans where k·ω² meets the 2½ line) are recomputed; the rate
+        limiter and the MPPT integrator keep their state."""
+        if rgn2_k_nm_per_rad2_s2 is not None:
+            self.k = rgn2_k_nm_per_rad2_s2
+            self.slope15 = self.k * self.w_rgn2 ** 2 / (self.w_rgn2 - self.w_cut_in)
+            disc = self.slope25 * (self.slope25 - 4.0 * self.k * self.w_sync)
+            self.w_trans = (self.slope25 - math.sqrt(disc)) / (2.0 * self.k) if disc >= 0 else self.w_sync
+        if max_rate_nm_s is not None:
+            self.rate.max_delta = max_rate_nm_s * self.dt_s
+        if mppt_speed_kp_nms is not None:
+            self.kp_mppt = mppt_speed_kp_nms
+        if mppt_speed_ki_nm is not None:
+            self.ki_mppt = mppt_speed_ki_nm
+
     def steady_torque(self, gen_speed_rad_s: float, pitch_rad: float = 0.0) -> float:
         """The k·ω² law (regions 1–3) without rate limit: the static torque–speed curve (N·m)."""
         w = gen_speed_rad_s
