@@ -265,65 +265,77 @@ def tracking_error_rms(pg, t_from: float) -> float:
     return (sum(v * v for v in pts) / len(pts)) ** 0.5
 
 
-def flown_error_rms(ros, t_from: float, t_to: float) -> float:
-    """RMS of |estimate - reference| over [t_from, t_to] (simulated s): the position loop's tracking of the state
-    it flies on, paired on equal stamps. The truth (odometry) differs from it by the estimator's error (the
-    GPS's slowly varying, correlated error: tens of cm for some seeds), which no position gain changes."""
-    import math
-
-    ref = ros["reference"]
-    pairs = [math.dist(p, ref[t]) for t, p in list(ros["estimate"]) if t_from <= t <= t_to and t in ref]
-    assert len(pairs) > 150, f"{len(pairs)} estimate samples paired with a reference in [{t_from}, {t_to}] s"
-    return math.sqrt(sum(e * e for e in pairs) / len(pairs))
-
-
 def newest_estimate_s(ros) -> float:
     return ros["estimate"][-1][0] if ros["estimate"] else -1.0
 
 
 #: the default graph's figure-8 (quad_figure8.yaml) is over by then (2 laps of 8 s, 2 s ramps): the reference holds
 FIGURE8_END_S = 18.5
+#: the moves: 3 m up or down in 2 s (minimum jerk, peak 4.3 m/s^2), judged over the move and 1 s of hold after it
+MOVE_M, MOVE_S, SETTLE_S = 3.0, 2.0, 1.0
 
 
-def move_error_rms(ros, page, offset_m: tuple, duration_s: float = 2.0) -> float:
-    """Command a rest-to-rest move by ``offset_m`` from the held reference point (the page's target entry) and
-    return the RMS tracking error (estimate vs reference) from the move's start to 1 s after its end."""
+def move_error_curve(ros, page, sign: float) -> dict:
+    """Command a rest-to-rest move of sign * MOVE_M in z from the held reference point (the page's target entry);
+    return the vertical tracking error reference - estimate (the state the controller flies on), times ``sign``,
+    on the estimate's stamps from the move's start (simulated s, rounded to 10 ms) to SETTLE_S after its end."""
     import math
 
     t_cmd = newest_estimate_s(ros)
     hold = ros["reference"][max(ros["reference"])]
-    target = [h + d for h, d in zip(hold, offset_m)]
+    target = [hold[0], hold[1], hold[2] + sign * MOVE_M]
     apply(page, "target", ", ".join(f"{x:.6f}" for x in target), "node reads back")
 
     def started():
         moved = [t for t, p in list(ros["reference"].items()) if t > t_cmd and math.dist(p, hold) > 1e-6]
         return min(moved) if moved else None
     t0 = wait_until(started, 120, "the move to start")
-    wait_until(lambda: newest_estimate_s(ros) > t0 + duration_s + 1.0, 120, "the move and 1 s of hold")
+    wait_until(lambda: newest_estimate_s(ros) > t0 + MOVE_S + SETTLE_S, 120, "the move and its settling")
     assert math.dist(ros["reference"][max(ros["reference"])], target) < 1e-6
-    return flown_error_rms(ros, t0, t0 + duration_s + 1.0)
+    ref = ros["reference"]
+    curve = {round(t - t0, 2): sign * (ref[t][2] - p[2]) for t, p in list(ros["estimate"])
+             if t0 <= t <= t0 + MOVE_S + SETTLE_S and t in ref}
+    assert len(curve) > 150, f"{len(curve)} estimate samples paired with a reference over the move"
+    return curve
+
+
+def mean_move_error_rms(ros, page, moves: int) -> float:
+    """RMS over time of the vertical tracking error averaged over ``moves`` moves up and down (aligned on each
+    move's start). The lag behind the move is the same in each and adds up; the estimator's corrections are not
+    and average out. (Horizontally they are GPS corrections, ~4.5 cm RMS per axis at hold, larger than the lag
+    a gain change makes; vertically the barometer's, ~1.7 cm.)"""
+    import math
+
+    curves = [move_error_curve(ros, page, 1.0 if i % 2 == 0 else -1.0) for i in range(moves)]
+    common = sorted(set.intersection(*(set(c) for c in curves)))
+    assert len(common) > 150, f"{len(common)} instants common to the {moves} moves"
+    mean = [sum(c[t] for c in curves) / moves for t in common]
+    return math.sqrt(sum(e * e for e in mean) / len(mean))
 
 
 def test_position_weight_changes_the_gain_and_the_motion(page, ros):
-    """The same 1.5 m rest-to-rest move in x (2 s, minimum jerk) there and back, before and after the weight
-    change: the softer position loop tracks the move worse (the reference's feed-forward is the same)."""
+    """The same four 3 m rest-to-rest moves in z (2 s, minimum jerk) up and down, before and after the vertical
+    position weight goes from 1000 to 20: the softer loop (kp 40.0 -> 22.0 1/s^2, kd 9.49 -> 7.35 1/s, LQR)
+    lags the move more (the reference's feed-forward is the same). A linear model of the loop (those gains, a
+    20-50 ms thrust lag) predicts 1.70x the error; the batch simulator of the same flight, move by move on the
+    same noise, 1.37-1.69x (3 m in 2 s at 16 start times). The test asks for 1.25x."""
     before = ros["get"]("/quad/quad_controller", "controller.position.q_position")
     assert list(before) == [25.0, 25.0, 1000.0]
     wait_until(lambda: newest_estimate_s(ros) > FIGURE8_END_S, 600, "the figure-8 to end")
-    assert apply(page, "move_time", "2", "node reads back")
-    err_before = move_error_rms(ros, page, (1.5, 0.0, 0.0))
-    msg = apply(page, "q_position", "4, 4, 1000", "node reads back")
-    assert "[4.0, 4.0, 1000.0]" in msg
-    assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == [4.0, 4.0, 1000.0]
+    assert apply(page, "move_time", str(MOVE_S), "node reads back")
+    err_before = mean_move_error_rms(ros, page, 4)
+    msg = apply(page, "q_position", "25, 25, 20", "node reads back")
+    assert "[25.0, 25.0, 20.0]" in msg
+    assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == [25.0, 25.0, 20.0]
     t_change = newest_estimate_s(ros)
-    # the gain the controller runs with, from its status line: kp of x falls from 7.04 to 5.00 (LQR design)
+    # the gain the controller runs with, from its status line: kp of z falls from 40.0 to 22.02 (LQR design)
     tab(page, "topics")
-    wait_until(lambda: "4.997" in page.inner_text('[data-testid="status-table"]'), 60, "the new gain in the status")
-    err_after = move_error_rms(ros, page, (-1.5, 0.0, 0.0))
-    print(f"tracking error (estimate vs reference) of a 1.5 m, 2 s move: {err_before:.4f} m with the default "
-          f"weights, {err_after:.4f} m with the softer loop")
-    # a softer position loop (kp 7.04 -> 5.00 1/s^2) follows the move worse
-    assert err_after > 1.1 * err_before, (err_before, err_after)
+    wait_until(lambda: "22.02" in page.inner_text('[data-testid="status-table"]'), 60, "the new gain in the status")
+    err_after = mean_move_error_rms(ros, page, 4)
+    print(f"vertical tracking error (reference - estimate) of a 3 m, 2 s move, averaged over 4 moves: "
+          f"{err_before:.4f} m with the default weights, {err_after:.4f} m with the softer loop "
+          f"({err_after / err_before:.3f}x)")
+    assert err_after > 1.25 * err_before, (err_before, err_after)
     tracking_error_rms(page, t_change)   # the page's own error plot carries the run too
 
 
@@ -337,7 +349,7 @@ def test_out_of_range_weight_shows_the_schema_message_and_changes_nothing(page, 
         assert str(exc) in msg
     else:
         pytest.fail("the schema accepted a negative weight")
-    assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == [4.0, 4.0, 1000.0]
+    assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == [25.0, 25.0, 20.0]
 
 
 @pytest.mark.slow
@@ -504,7 +516,7 @@ def test_stop_ends_the_run_and_the_report_opens(page, artefacts):
     assert "metrics" in content.lower()
     # the weight changed on the page during the run is on the report's timeline: time, node, old -> new
     assert "<h2>Parameter changes</h2>" in content and "/quad/quad_controller" in content
-    assert "controller.position.q_position</td><td>[25, 25, 1000] → [4, 4, 1000]" in content
+    assert "controller.position.q_position</td><td>[25, 25, 1000] → [25, 25, 20]" in content
     report.screenshot(path=str(artefacts / "station_report.png"))
     check_not_blank(artefacts / "station_report.png")
 

@@ -102,6 +102,16 @@ def turbine_wind_schema() -> ParamSchema:
 
 # ----------------------------------------------------------------------------- node-side builders
 _ROTORS: dict = {}
+_TABLES: dict = {}
+
+
+def _rotor_inputs(p: dict) -> tuple[dict, Path, str]:
+    from flightwind_ros.core.paths import config_path
+
+    values = subtree(p, "rotor")
+    base = Path(p.get("rotor_dir") or config_path("turbines", "nrel5mw"))
+    key = repr((str(base), sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in values.items())))
+    return values, base / "rotor.yaml", key
 
 
 def rotor_model(p: dict):
@@ -109,16 +119,30 @@ def rotor_model(p: dict):
 
     The lockstep container composes plant and controller in one process: they share one rotor.
     """
-    from flightwind_ros.core.paths import config_path
     from flightwind_ros.turbine.bem import BladeElementMomentum
 
-    values = subtree(p, "rotor")
-    base = Path(p.get("rotor_dir") or config_path("turbines", "nrel5mw"))
-    key = repr((str(base), sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in values.items())))
+    values, rotor_file, key = _rotor_inputs(p)
     if key not in _ROTORS:
-        rotor = BladeElementMomentum.from_params(values, base=base / "rotor.yaml")
-        _ROTORS[key] = (rotor, rotor.aero_table())
+        table = aero_table(p)   # builds the rotor too when the on-disk cache does not hold the table
+        if key not in _ROTORS:
+            _ROTORS[key] = (BladeElementMomentum.from_params(values, base=rotor_file), table)
     return _ROTORS[key]
+
+
+def aero_table(p: dict):
+    """The rotor's quasi-steady AeroTable, from the on-disk cache (``turbine/aero_table_cache.py``) when it holds
+    it: then no rotor model is built (a node in table mode needs none)."""
+    from flightwind_ros.turbine.aero_table_cache import cached_aero_table
+    from flightwind_ros.turbine.bem import BladeElementMomentum
+
+    values, rotor_file, key = _rotor_inputs(p)
+    if key not in _TABLES:
+        def build():
+            rotor = BladeElementMomentum.from_params(values, base=rotor_file)
+            _ROTORS[key] = (rotor, rotor.aero_table())
+            return _ROTORS[key][1]
+        _TABLES[key] = cached_aero_table(values, rotor_file, build)
+    return _TABLES[key]
 
 
 def turbine_params(p: dict):
@@ -140,9 +164,10 @@ def mechanical_simulation(p: dict, controller: bool = False, unsteady: bool = Fa
     from flightwind_ros.wind.deterministic import SteadyWind
 
     params = turbine_params(p)
-    rotor, table = rotor_model(p)
+    # the unsteady model needs the rotor itself; the quasi-steady one only its table (radius and density in it)
+    rotor, table = rotor_model(p) if unsteady else (None, aero_table(p))
     if controller:
-        ctrl = build_controller(params, table, rotor.radius_m)[0]
+        ctrl = build_controller(params, table, table.radius_m)[0]
     else:   # only its reset commands (steady pitch and torque) are used: skip the MPPT table / gain design
         from flightwind_ros.turbine.controller import TurbineController
         from flightwind_ros.turbine.turbine_params import TurbineParams
@@ -154,7 +179,7 @@ def mechanical_simulation(p: dict, controller: bool = False, unsteady: bool = Fa
 
         unst = UnsteadyRotorAero(rotor)
     sim = TurbineSimulation(params, table, SteadyWind(p["initial.wind_m_s"]), controller=ctrl, unsteady=unst,
-                            rotor_radius_m=rotor.radius_m, air_density=rotor.rho)
+                            rotor_radius_m=table.radius_m, air_density=table.rho)
     sim.initialise(speed_factor=p["initial.speed_factor"], pitch_offset_rad=math.radians(p["initial.pitch_offset_deg"]))
     return sim
 
@@ -332,7 +357,7 @@ def grid_params(r: Resolved) -> dict:
     from flightwind_ros.turbine.sim import steady_operating_point
 
     p = {**_rotor(r), "rotor_dir": ""}
-    _, table = rotor_model(p)
+    table = aero_table(p)
     op = steady_operating_point(table, r.params, r.wind_mean_m_s)
     n = r.params["drivetrain.gearbox_ratio"]
     w = op.omega_rotor_rad_s * r.scenario.scenario["initial_speed_factor"]
