@@ -104,7 +104,7 @@ def quad_pair(tmp_path, scenario, overrides, duration_s):
 
 def test_quad_motor_loss_lockstep_equals_batch(tmp_path):
     res, sim, dx, du = quad_pair(tmp_path, "quad_hover.yaml", {"faults": MOTOR_LOSS}, QUAD_DURATION_S)
-    assert dx < 1e-4 and du < 1e-3
+    assert dx <= 1e-12 and du <= 1e-12   # the same floats: every message conversion is mirrored by the batch runner
     # the fault acted: the attitude loop asks the weakened rotor for more than the others after 1 s
     tb = sim.data["t_s"]
     ub = np.column_stack([sim.data[f"u{i}"] for i in range(1, 5)])[tb > 1.5]
@@ -205,7 +205,7 @@ def test_every_quad_fault_scenario_lockstep_equals_batch(scenario, tmp_path):
     """Each shipped quadrotor fault scenario, at its full length."""
     res, sim, dx, du = quad_pair(tmp_path, scenario, {}, float(read_yaml(config_path("scenarios", scenario))
                                                                ["scenario"]["duration_s"]))
-    assert dx < 1e-4 and du < 1e-3
+    assert dx <= 1e-12 and du <= 1e-12   # the same floats: every message conversion is mirrored by the batch runner
     assert _bag_timeline(res.bag) == _batch_timeline(sim.metrics["faults"])
 
 
@@ -279,7 +279,7 @@ def test_inject_motor_loss_on_demand_into_a_lockstep_graph(tmp_path):
     assert note.fault == injected.fault == "motor_loss#0" and note.source == "fault_injector"
     # the plant applies it over the physics sub-steps of its next tick, the first of which starts at the
     # request's instant (the state of that instant was already published)
-    assert injected.source == "quad_plant" and 0.0 <= injected.t_s - note.t_s <= 0.004 + 1e-9, (note, injected)
+    assert injected.source == "quad_plant" and -1e-9 <= injected.t_s - note.t_s <= 0.004 + 1e-9, (note, injected)
     last = json.loads(msgs["/faults/schedule"][-1][1].data)
     assert last["quad"]["faults"][0]["on_demand"] is True and len(msgs["/faults/schedule"]) == 2
     cmd = [(_stamp(m), list(m.effort)) for _, m in msgs["/quad/motor_command"]]

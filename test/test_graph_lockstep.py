@@ -47,13 +47,12 @@ def test_lockstep_matches_batch_runner(quad_run):
     dx = max(max(abs(odo[tb[i]].x - xb[i, 0]), abs(odo[tb[i]].y - xb[i, 1]), abs(odo[tb[i]].z - xb[i, 2]))
              for i in common)
     du = max(np.abs(np.array(cmd[tb[i]]) - ub[i]).max() for i in range(len(tb)) if tb[i] in cmd)
-    # same models, same order of operations; what differs is float round-off of the message
-    # conversions (GPS ENU <-> WGS84 ~1e-9 m, body <-> world velocity): far below the tracking error
+    # same models, same order of operations, and the batch runner reads what the messages carry (battery
+    # voltage as float32, GPS through WGS84, velocity through the body-frame twist): the same floats
     ref = np.column_stack([batch["ref_x_m"], batch["ref_y_m"], batch["ref_z_m"]])
     tracking = np.abs(xb - ref).max()
     print(f"graph vs batch: max |du| = {du:.3g}, max |dx| = {dx:.3g} m, tracking error max {tracking:.3g} m")
-    assert du < 1e-3
-    assert dx < 1e-4 and dx < 0.01 * tracking
+    assert du <= 1e-12 and dx <= 1e-12
     # and the vehicle does track the figure-8 (the batch runner's own tracking bound)
     assert tracking < 0.5
 

@@ -293,10 +293,9 @@ def test_lockstep_graph_matches_batch_runner_with_faults(graph_fault_run):
     assert len(common) > 100
     dx = np.array([max(abs(odo[tb[i]].x - batch.data["x_m"][i]), abs(odo[tb[i]].y - batch.data["y_m"][i]),
                        abs(odo[tb[i]].z - batch.data["z_m"][i])) for i in common])
-    # the message conversions' round-off (~1e-9 m) grows in the closed loop on this 2 m/s circle as it does
-    # without any fault (measured on the same flight without faults: 5.7e-5 m at 3 s, 4.8e-4 m at 5 s)
-    early = tb[common] <= 3.0
-    assert dx[early].max() < 1e-4 and dx.max() < 1e-3
+    # the same floats: the batch runner reads what the messages carry (battery voltage as float32, GPS through
+    # WGS84, velocity through the body-frame twist), so nothing differs to round-off
+    assert dx.max() <= 1e-12, dx.max()
     graph_events = sorted((round(e.t_s, 6), e.fault, e.stage) for _, m in msgs["/faults/events"]
                           for e in read_fault_events(m) if e.source in ("quad_plant", "quad_controller"))
     batch_events = sorted((round(e["t_s"], 6), e["fault"], e["stage"]) for e in batch.metrics["faults"]["timeline"])

@@ -62,6 +62,32 @@ def rotate_inverse(q, v) -> np.ndarray:
     return rotate(conj(q), v)
 
 
+def world_to_body_xyz(qw: float, qx: float, qy: float, qz: float, vx: float, vy: float, vz: float) -> tuple:
+    """R(q)^T v of a world vector, in scalar arithmetic (q = body -> world, wxyz): the body-frame twist of
+    ``nav_msgs/Odometry`` (REP 105). The batch runner reads velocities through this and
+    :func:`body_to_world_xyz`, as the graph's controller does, so both get the same floats."""
+    return (
+        (1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy + qw * qz) * vy + 2 * (qx * qz - qw * qy) * vz,
+        2 * (qx * qy - qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy + 2 * (qy * qz + qw * qx) * vz,
+        2 * (qx * qz + qw * qy) * vx + 2 * (qy * qz - qw * qx) * vy + (1 - 2 * (qx * qx + qy * qy)) * vz,
+    )
+
+
+def body_to_world_xyz(qw: float, qx: float, qy: float, qz: float, bx: float, by: float, bz: float) -> tuple:
+    """R(q) b of a body vector, in scalar arithmetic (q = body -> world, wxyz)."""
+    return (
+        (1 - 2 * (qy * qy + qz * qz)) * bx + 2 * (qx * qy - qw * qz) * by + 2 * (qx * qz + qw * qy) * bz,
+        2 * (qx * qy + qw * qz) * bx + (1 - 2 * (qx * qx + qz * qz)) * by + 2 * (qy * qz - qw * qx) * bz,
+        2 * (qx * qz - qw * qy) * bx + 2 * (qy * qz + qw * qx) * by + (1 - 2 * (qx * qx + qy * qy)) * bz,
+    )
+
+
+def velocity_as_odometry_reads(q, v) -> tuple:
+    """World velocity ``v`` after the round trip through the body-frame twist of an Odometry message."""
+    qw, qx, qy, qz = (float(c) for c in q)
+    return body_to_world_xyz(qw, qx, qy, qz, *world_to_body_xyz(qw, qx, qy, qz, *(float(c) for c in v)))
+
+
 def to_matrix(q) -> np.ndarray:
     """3×3 rotation matrix (body -> world) of unit quaternion ``q``."""
     w, x, y, z = q

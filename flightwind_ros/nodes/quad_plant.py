@@ -26,6 +26,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import BatteryState, FluidPressure, Imu, JointState, MagneticField, NavSatFix, NavSatStatus
 
 from flightwind_ros.core.params import ConfigError, Param, ParamSchema, subtree
+from flightwind_ros.core.rotations import world_to_body_xyz
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
 from .fault_hooks import FAULT_EVENTS_PUBLICATION, FAULTS_PARAM, NodeFaults
@@ -282,14 +283,8 @@ class QuadPlantNode(FlightwindNode):
             qw, qx, qy, qz = s[6], s[7], s[8], s[9]
             pp.orientation.w, pp.orientation.x, pp.orientation.y, pp.orientation.z = qw, qx, qy, qz
             # world velocity -> body FLU (R^T v), as REP 147 / nav_msgs/Odometry define the twist
-            vx, vy, vz = s[3], s[4], s[5]
-            r00 = 1 - 2 * (qy * qy + qz * qz); r01 = 2 * (qx * qy - qw * qz); r02 = 2 * (qx * qz + qw * qy)
-            r10 = 2 * (qx * qy + qw * qz); r11 = 1 - 2 * (qx * qx + qz * qz); r12 = 2 * (qy * qz - qw * qx)
-            r20 = 2 * (qx * qz - qw * qy); r21 = 2 * (qy * qz + qw * qx); r22 = 1 - 2 * (qx * qx + qy * qy)
             tl = o.twist.twist.linear
-            tl.x = r00 * vx + r10 * vy + r20 * vz
-            tl.y = r01 * vx + r11 * vy + r21 * vz
-            tl.z = r02 * vx + r12 * vy + r22 * vz
+            tl.x, tl.y, tl.z = world_to_body_xyz(qw, qx, qy, qz, s[3], s[4], s[5])
             ta = o.twist.twist.angular
             ta.x, ta.y, ta.z = s[10], s[11], s[12]
             self.publish("odometry", o)

@@ -22,6 +22,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
 
 from flightwind_ros.core.params import Param, ParamSchema, subtree
+from flightwind_ros.core.rotations import body_to_world_xyz as body_to_world, world_to_body_xyz
 from flightwind_ros.quad.estimator import ESTIMATOR_SCHEMA
 from flightwind_ros.quad.vehicle import VEHICLE_SCHEMA
 
@@ -44,26 +45,14 @@ def odometry_world_velocity(o: Odometry) -> tuple:
     return body_to_world(q.w, q.x, q.y, q.z, v.x, v.y, v.z)
 
 
-def body_to_world(qw: float, qx: float, qy: float, qz: float, bx: float, by: float, bz: float) -> tuple:
-    """R(q) b: a body-frame vector in the world frame (q = body -> world, wxyz)."""
-    return (
-        (1 - 2 * (qy * qy + qz * qz)) * bx + 2 * (qx * qy - qw * qz) * by + 2 * (qx * qz + qw * qy) * bz,
-        2 * (qx * qy + qw * qz) * bx + (1 - 2 * (qx * qx + qz * qz)) * by + 2 * (qy * qz - qw * qx) * bz,
-        2 * (qx * qz - qw * qy) * bx + 2 * (qy * qz + qw * qx) * by + (1 - 2 * (qx * qx + qy * qy)) * bz,
-    )
-
-
 def fill_odometry(o: Odometry, p, v_world, q_wxyz, omega) -> None:
     """Fill pose + body-frame twist of ``o`` from world position/velocity, attitude and body rate."""
     pp = o.pose.pose
     pp.position.x, pp.position.y, pp.position.z = float(p[0]), float(p[1]), float(p[2])
     qw, qx, qy, qz = (float(c) for c in q_wxyz)
     pp.orientation.w, pp.orientation.x, pp.orientation.y, pp.orientation.z = qw, qx, qy, qz
-    vx, vy, vz = (float(c) for c in v_world)
     tl = o.twist.twist.linear
-    tl.x = (1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy + qw * qz) * vy + 2 * (qx * qz - qw * qy) * vz
-    tl.y = 2 * (qx * qy - qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy + 2 * (qy * qz + qw * qx) * vz
-    tl.z = 2 * (qx * qz + qw * qy) * vx + 2 * (qy * qz - qw * qx) * vy + (1 - 2 * (qx * qx + qy * qy)) * vz
+    tl.x, tl.y, tl.z = world_to_body_xyz(qw, qx, qy, qz, *(float(c) for c in v_world))
     ta = o.twist.twist.angular
     ta.x, ta.y, ta.z = (float(c) for c in omega)
 

@@ -105,7 +105,9 @@ class Gps:
         p = np.asarray(position_m, dtype=float) + self._err
         v = np.asarray(velocity_m_s, dtype=float) + self.sigma_vel * self.rng.standard_normal(3)
         lat, lon, alt = self.frame.to_geodetic(p)
-        self._queue.append(GpsFix(t_s, t_s + self.latency_s, p, v, lat, lon, alt,
+        # the receiver reports WGS84: its ENU position is what that fix converts back to (round-off from p), the
+        # value every consumer reads, this runner's estimator and the graph's (NavSatFix) alike
+        self._queue.append(GpsFix(t_s, t_s + self.latency_s, self.frame.to_enu(lat, lon, alt), v, lat, lon, alt,
                                   float(self.sigma_pos[0]), float(self.sigma_pos[2]), self.sigma_vel))
 
     def poll(self, t_s: float) -> list[GpsFix]:

@@ -121,3 +121,4 @@ class SensorSuite:
             fix = q[-1]
             fix.position_enu_m = fix.position_enu_m + np.sum([f["offset_enu_m"] for f in jumps], axis=0)
             fix.lat_deg, fix.lon_deg, fix.alt_m = self.gps.frame.to_geodetic(fix.position_enu_m)
+            fix.position_enu_m = self.gps.frame.to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m)

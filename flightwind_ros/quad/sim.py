@@ -31,6 +31,7 @@ import numpy as np
 
 from flightwind_ros.core.errors import SimulationError
 from flightwind_ros.core.params import ConfigError, check_multiple
+from flightwind_ros.core.rotations import velocity_as_odometry_reads
 from flightwind_ros.quad.controller import QuadController, Reference, check_sample_times, load_controller_params
 from flightwind_ros.quad.estimator import StateEstimator
 from flightwind_ros.quad.fault_effects import QuadFaultEffects
@@ -58,6 +59,14 @@ RTF_NOTE = ("real_time_factor = simulated s / wall s of the simulation loop only
             "bandwidth check, trajectory build (with the first, lazy imports of numba, python-control and scipy "
             "parts in a fresh process), the kernels' cache load (or first compile) and the metrics — what one "
             "`flightwind sim quad` costs; neither counts interpreter start-up and the imports of the CLI itself")
+
+
+def battery_reading_v(voltage_v: float) -> float:
+    """The pack voltage (V) as the controller reads it: rounded to float32, the width of
+    ``sensor_msgs/BatteryState.voltage``, so that this runner and the node graph feed the controller the same value
+    (a float64 reading differs by up to 6e-8 relative, enough to make the two runs drift apart by cm over a
+    GPS outage)."""
+    return float(np.float32(voltage_v))
 
 
 def check_duration(duration_s, log_rate_hz: float = 100.0, key: str = "--duration", source: str | None = None) -> float:
@@ -212,7 +221,7 @@ class QuadSim:
             plant.reset(r0.position_m, r0.yaw_rad, on_ground=False)
         plant.set_faults(NO_FAULTS)
         s = plant._s
-        ctrl.reset(plant.battery_voltage_v)
+        ctrl.reset(battery_reading_v(plant.battery_voltage_v))
         fx = QuadFaultEffects(self.faults, sc.scenario["seed"], int(veh.params["battery.cells"]))
         ctrl.failsafe.timeline = fx.timeline
         use_est = self.estimator_enabled
@@ -227,7 +236,7 @@ class QuadSim:
         rows = []
         append = rows.append
         thr = ctrl.throttle
-        v_batt = plant.battery_voltage_v
+        v_batt = battery_reading_v(plant.battery_voltage_v)
         i_batt = plant.battery_current_a
         ref = r0
         ctx = dict(dur=dur, dt=dt, n_steps=n_steps, n_att=n_att, n_pos=n_pos, n_log=n_log, n_wind=n_wind,
@@ -323,15 +332,18 @@ class QuadSim:
                         ref = refs[k // n_pos]
                         fs.setpoint_received(t)
                     aux = plant._outputs()   # battery voltage measured at the position rate
-                    v_batt, i_batt = aux[0], aux[1]
+                    v_batt, i_batt = battery_reading_v(aux[0]), aux[1]
                     if stop_reserve and s[17] <= reserve:
                         stopped = f"battery reached the reserve state of charge {reserve:.2f} at t = {t:.1f} s"
                         break
+                # at a position sample the velocity as the graph's controller reads it (Odometry round trip)
                 if use_est:
                     ep, ev, eq, ew = est.state
-                    thr = ctrl.step(t, ep, ev, eq, ew, ref, v_batt)
+                    thr = ctrl.step(t, ep, ev if k % n_pos else velocity_as_odometry_reads(eq, ev), eq, ew, ref,
+                                    v_batt)
                 else:
-                    thr = ctrl.step(t, s[0:3], s[3:6], s[6:10], s[10:13], ref, v_batt)
+                    thr = ctrl.step(t, s[0:3], s[3:6] if k % n_pos else velocity_as_odometry_reads(s[6:10], s[3:6]),
+                                    s[6:10], s[10:13], ref, v_batt)
             if wind_model is not None and k % n_wind == 0:
                 wind = wind_model.velocity_tuple(t, s[0:3])
                 if gusty:
@@ -420,15 +432,18 @@ class QuadSim:
                         ref = refs[j // n_pos]
                         fs.setpoint_received(t)
                     aux = plant._outputs()
-                    v_batt, i_batt = aux[0], aux[1]
+                    v_batt, i_batt = battery_reading_v(aux[0]), aux[1]
                     if stop_reserve and s[17] <= reserve:
                         stopped = f"battery reached the reserve state of charge {reserve:.2f} at t = {t:.1f} s"
                         break
+                # at a position sample the velocity as the graph's controller reads it (Odometry round trip)
                 if use_est:
                     ep, ev, eq, ew = est.state
-                    thr = ctrl.step(t, ep, ev, eq, ew, ref, v_batt)
+                    thr = ctrl.step(t, ep, ev if j % n_pos else velocity_as_odometry_reads(eq, ev), eq, ew, ref,
+                                    v_batt)
                 else:
-                    thr = ctrl.step(t, s[0:3], s[3:6], s[6:10], s[10:13], ref, v_batt)
+                    thr = ctrl.step(t, s[0:3], s[3:6] if j % n_pos else velocity_as_odometry_reads(s[6:10], s[3:6]),
+                                    s[6:10], s[10:13], ref, v_batt)
             if wind_model is not None and j % n_wind == 0:
                 wind = wind_model.velocity_tuple(t, s[0:3])
                 if gusty:
