@@ -505,3 +505,18 @@ def test_trajectory_preset_flies_to_its_start_then_the_preset(ros):
     finally:
         probe.close()
         node.destroy_node()
+
+
+@pytest.mark.parametrize("duration", ["0", "100000"])
+def test_station_refuses_a_run_length_out_of_range_before_serving(duration):
+    """`flightwind station --run --duration D` outside (0, 3600] s: one line naming the option and the range,
+    exit 2, and no server or graph started."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("nicegui", reason="the station extra is not installed")
+    out = subprocess.run([sys.executable, "-m", "flightwind_ros.cli", "station", "--run", "--duration", duration,
+                          "--port", "1"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert out.stderr.strip().splitlines()[-1] == (f"flightwind station: --duration {float(duration):g}: expected a "
+                                                   "time limit in (0, 3600] simulated s")

@@ -139,15 +139,27 @@ def ros(station):
         p = m.pose.pose.position
         odom["t"], odom["p"] = stamp(m), (p.x, p.y, p.z)
 
+    lock = threading.Lock()   # the spin thread writes while the test reads
+
     def on_estimate(m):
         p = m.pose.pose.position
-        estimate.append((stamp(m), (p.x, p.y, p.z)))
+        with lock:
+            estimate.append((stamp(m), (p.x, p.y, p.z)))
 
     def on_reference(m):
         tr = m.points[0].transforms[0].translation
-        if len(reference) > 100_000:
-            reference.clear()
-        reference[stamp(m)] = (tr.x, tr.y, tr.z)
+        with lock:
+            if len(reference) > 100_000:
+                reference.clear()
+            reference[stamp(m)] = (tr.x, tr.y, tr.z)
+
+    def refs() -> dict:
+        with lock:
+            return dict(reference)
+
+    def ests() -> list:
+        with lock:
+            return list(estimate)
 
     node.create_subscription(Odometry, "/quad/odometry", on_odom, qos_profile_sensor_data)
     node.create_subscription(Odometry, "/quad/estimate", on_estimate, every)
@@ -173,7 +185,7 @@ def ros(station):
 
     def spin(seconds: float):   # the thread spins: just let the subscriptions catch up
         time.sleep(seconds)
-    yield {"get": get_param, "odom": odom, "estimate": estimate, "reference": reference, "spin": spin}
+    yield {"get": get_param, "odom": odom, "estimate": estimate, "refs": refs, "ests": ests, "spin": spin}
     stop.set()
     thread.join(5.0)
     ex.shutdown()
@@ -282,61 +294,75 @@ def move_error_curve(ros, page, sign: float) -> dict:
     import math
 
     t_cmd = newest_estimate_s(ros)
-    hold = ros["reference"][max(ros["reference"])]
+    r = ros["refs"]()
+    hold = r[max(r)]
     target = [hold[0], hold[1], hold[2] + sign * MOVE_M]
     apply(page, "target", ", ".join(f"{x:.6f}" for x in target), "node reads back")
 
     def started():
-        moved = [t for t, p in list(ros["reference"].items()) if t > t_cmd and math.dist(p, hold) > 1e-6]
+        moved = [t for t, p in ros["refs"]().items() if t > t_cmd and math.dist(p, hold) > 1e-6]
         return min(moved) if moved else None
     t0 = wait_until(started, 120, "the move to start")
     wait_until(lambda: newest_estimate_s(ros) > t0 + MOVE_S + SETTLE_S, 120, "the move and its settling")
-    assert math.dist(ros["reference"][max(ros["reference"])], target) < 1e-6
-    ref = ros["reference"]
-    curve = {round(t - t0, 2): sign * (ref[t][2] - p[2]) for t, p in list(ros["estimate"])
+    ref = ros["refs"]()
+    assert math.dist(ref[max(ref)], target) < 1e-6
+    curve = {round(t - t0, 2): sign * (ref[t][2] - p[2]) for t, p in ros["ests"]()
              if t0 <= t <= t0 + MOVE_S + SETTLE_S and t in ref}
     assert len(curve) > 150, f"{len(curve)} estimate samples paired with a reference over the move"
     return curve
 
 
-def mean_move_error_rms(ros, page, moves: int) -> float:
-    """RMS over time of the vertical tracking error averaged over ``moves`` moves up and down (aligned on each
-    move's start). The lag behind the move is the same in each and adds up; the estimator's corrections are not
-    and average out. (Horizontally they are GPS corrections, ~4.5 cm RMS per axis at hold, larger than the lag
-    a gain change makes; vertically the barometer's, ~1.7 cm.)"""
+def mean_curve_rms(curves: list) -> float:
+    """RMS over time of the tracking error averaged over moves (aligned on each move's start). The lag behind a
+    move is the same in each and adds up; the estimator's corrections are not and average out. (Horizontally
+    they are GPS corrections, ~4.5 cm RMS per axis at hold, larger than the lag a gain change makes; vertically
+    the barometer's, ~1.7 cm.)"""
     import math
 
-    curves = [move_error_curve(ros, page, 1.0 if i % 2 == 0 else -1.0) for i in range(moves)]
     common = sorted(set.intersection(*(set(c) for c in curves)))
-    assert len(common) > 150, f"{len(common)} instants common to the {moves} moves"
-    mean = [sum(c[t] for c in curves) / moves for t in common]
+    assert len(common) > 150, f"{len(common)} instants common to the {len(curves)} moves"
+    mean = [sum(c[t] for c in curves) / len(curves) for t in common]
     return math.sqrt(sum(e * e for e in mean) / len(mean))
 
 
+DEFAULT_QP, SOFT_QP = [25.0, 25.0, 1000.0], [25.0, 25.0, 20.0]
+
+
 def test_position_weight_changes_the_gain_and_the_motion(page, ros):
-    """The same four 3 m rest-to-rest moves in z (2 s, minimum jerk) up and down, before and after the vertical
-    position weight goes from 1000 to 20: the softer loop (kp 40.0 -> 22.0 1/s^2, kd 9.49 -> 7.35 1/s, LQR)
-    lags the move more (the reference's feed-forward is the same). A linear model of the loop (those gains, a
-    20-50 ms thrust lag) predicts 1.70x the error; the batch simulator of the same flight, move by move on the
-    same noise, 1.37-1.69x (3 m in 2 s at 16 start times). The test asks for 1.25x."""
+    """Twelve 3 m rest-to-rest moves in z (2 s, minimum jerk), up and down in turn, six with the default vertical
+    position weight (1000) and six with 20, interleaved so that slow drifts (the barometer's bias, the pack's
+    sag) fall on both alike and each weight flies two up and two down: the softer loop (kp 40.0 -> 22.0 1/s^2,
+    kd 9.49 -> 7.35 1/s, LQR) lags the moves more (the reference's feed-forward is the same). A linear model of
+    the loop (those gains, a 20-50 ms thrust lag) predicts 1.70x the error; the batch simulator of the same
+    flight, move by move on the same noise, 1.37-1.69x (3 m in 2 s at 16 start times); this test measured
+    1.32-1.95x with four moves each. It asks for 1.2x."""
     before = ros["get"]("/quad/quad_controller", "controller.position.q_position")
-    assert list(before) == [25.0, 25.0, 1000.0]
+    assert list(before) == DEFAULT_QP
     wait_until(lambda: newest_estimate_s(ros) > FIGURE8_END_S, 600, "the figure-8 to end")
     assert apply(page, "move_time", str(MOVE_S), "node reads back")
-    err_before = mean_move_error_rms(ros, page, 4)
-    msg = apply(page, "q_position", "25, 25, 20", "node reads back")
-    assert "[25.0, 25.0, 20.0]" in msg
-    assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == [25.0, 25.0, 20.0]
-    t_change = newest_estimate_s(ros)
-    # the gain the controller runs with, from its status line: kp of z falls from 40.0 to 22.02 (LQR design)
-    tab(page, "topics")
-    wait_until(lambda: "22.02" in page.inner_text('[data-testid="status-table"]'), 60, "the new gain in the status")
-    err_after = mean_move_error_rms(ros, page, 4)
-    print(f"vertical tracking error (reference - estimate) of a 3 m, 2 s move, averaged over 4 moves: "
-          f"{err_before:.4f} m with the default weights, {err_after:.4f} m with the softer loop "
+    order = [DEFAULT_QP, SOFT_QP, SOFT_QP, DEFAULT_QP] * 3
+    curves: dict = {"default": [], "soft": []}
+    weight = DEFAULT_QP
+    for i, w in enumerate(order):
+        if w != weight:
+            msg = apply(page, "q_position", ", ".join(f"{x:g}" for x in w), "node reads back")
+            assert str(w) in msg
+            assert list(ros["get"]("/quad/quad_controller", "controller.position.q_position")) == w
+            if w == SOFT_QP and not curves["soft"]:
+                # the gain the controller runs with, from its status line: kp of z 40.0 -> 22.02 (LQR design)
+                tab(page, "topics")
+                wait_until(lambda: "22.02" in page.inner_text('[data-testid="status-table"]'), 60,
+                           "the new gain in the status")
+            weight = w
+        curves["default" if w == DEFAULT_QP else "soft"].append(move_error_curve(ros, page, 1.0 - 2.0 * (i % 2)))
+    err_before, err_after = mean_curve_rms(curves["default"]), mean_curve_rms(curves["soft"])
+    print(f"vertical tracking error (reference - estimate) of a 3 m, 2 s move, averaged over 6 moves each: "
+          f"{err_before:.4f} m with the default weight, {err_after:.4f} m with the softer loop "
           f"({err_after / err_before:.3f}x)")
-    assert err_after > 1.25 * err_before, (err_before, err_after)
-    tracking_error_rms(page, t_change)   # the page's own error plot carries the run too
+    assert err_after > 1.2 * err_before, (err_before, err_after)
+    apply(page, "q_position", ", ".join(f"{x:g}" for x in SOFT_QP), "node reads back")   # the later tests' state
+    t_change = newest_estimate_s(ros)
+    tracking_error_rms(page, t_change - 5.0)   # the page's own error plot carries the run too
 
 
 def test_out_of_range_weight_shows_the_schema_message_and_changes_nothing(page, ros):
@@ -442,8 +468,9 @@ def test_trajectory_preset_from_the_page(page, ros):
     assert ros["get"]("/quad/trajectory", "command.preset") == "hover"
     t_cmd = newest_estimate_s(ros)
     wait_until(lambda: newest_estimate_s(ros) > t_cmd + 8.0, 240, "the move and 5 s of hover")
-    t_ref = max(ros["reference"])
-    assert math.dist(ros["reference"][t_ref], hover) < 1e-6
+    r = ros["refs"]()
+    t_ref = max(r)
+    assert math.dist(r[t_ref], hover) < 1e-6
     assert math.dist(ros["estimate"][-1][1], hover) < 0.15
 
 

@@ -95,6 +95,10 @@ def serve(args: argparse.Namespace) -> int:
     from .runs import RunManager
     from .web import StationPage, TokenGuard, download_response
 
+    if args.run and not 0.0 < args.duration <= RunManager.MAX_DURATION_S:
+        print(f"flightwind station: --duration {args.duration:g}: expected a time limit in "
+              f"(0, {RunManager.MAX_DURATION_S:g}] simulated s", file=sys.stderr)
+        return 2
     env = run_environment()
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     token = None
