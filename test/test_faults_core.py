@@ -77,3 +77,19 @@ def test_timeline_transitions_action_times_and_protection_table():
     assert [r["stage"] for r in sec["timeline"]] == ["injected", "detected", "cleared"]
     with pytest.raises(ValueError):
         tl.record(0.0, "x", "exploded")
+
+
+def test_protection_summary_lines_say_what_acted_against_its_limit():
+    """The lines `flightwind sim` prints under its summary: one per protection row, PASS/FAIL, and the verdict."""
+    from flightwind_ros.core.faults import protection_summary_lines
+
+    rows = [protection_row("motor_loss#0", "failsafe.motor -> land", 3.0, 3.5, 0.91, "act within 0.91 s"),
+            protection_row("motor_loss#0", "crowbar", 3.0, 4.0, 0.5, "act within 0.5 s"),
+            protection_row("none", "overspeed_guard", None, None, None, "no trip", must_act=False)]
+    lines = protection_summary_lines({"schedule": [{"kind": "motor_loss", "start_s": 3.0}], "timeline": [],
+                                      "protection": rows, "all_passed": all(r["passed"] for r in rows)})
+    assert lines == ["  faults: 1 declared, 0 timeline events; protection FAIL (3 checks)",
+                     "    PASS motor_loss#0: failsafe.motor -> land acted after 0.5 s (limit 0.91 s)",
+                     "    FAIL motor_loss#0: crowbar acted after 1 s (limit 0.5 s)",
+                     "    PASS none: overspeed_guard did not act (must not act)"]
+    assert protection_summary_lines(None) == [] and protection_summary_lines({"schedule": []}) == []

@@ -341,3 +341,22 @@ def faults_section(schedule: FaultSchedule, timeline: FaultTimeline, protection:
     rows = list(protection)
     return {"schedule": schedule.to_rows(), "timeline": timeline.to_rows(), "protection": rows,
             "all_passed": all(r["passed"] for r in rows)}
+
+
+def protection_summary_lines(section: dict | None) -> list[str]:
+    """Text lines of a metrics.json ``faults`` section for a command's summary: one per protection row (what
+    acted, after how long, against which limit, PASS/FAIL), and the verdict; none without faults."""
+    if not section or not section.get("schedule"):
+        return []
+    rows = section.get("protection") or []
+    lines = [f"  faults: {len(section['schedule'])} declared, {len(section.get('timeline') or [])} timeline events; "
+             f"protection {'all PASS' if section.get('all_passed') else 'FAIL'} ({len(rows)} checks)"]
+    for r in rows:
+        if r["must_act"]:
+            acted = "did not act" if r["action_time_s"] is None else f"acted after {r['action_time_s']:.4g} s"
+            limit = "" if r["limit_s"] is None else f" (limit {r['limit_s']:.4g} s)"
+        else:
+            acted, limit = ("did not act" if r["t_acted_s"] is None else f"acted at {r['t_acted_s']:.4g} s"), \
+                " (must not act)"
+        lines.append(f"    {'PASS' if r['passed'] else 'FAIL'} {r['fault']}: {r['protection']} {acted}{limit}")
+    return lines

@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from flightwind_ros.core.faults import protection_summary_lines
+
 log = logging.getLogger("flightwind.sim.quad")
 
 DEFAULT_SCENARIO = "quad_figure8.yaml"
@@ -49,6 +51,7 @@ def _summary(m: dict) -> str:
                      f"{m['settling_time_s']} s")
     lines.append(f"  battery: min {m['min_battery_voltage_v']:.2f} V, energy {m['energy_used_wh']:.2f} Wh, "
                  f"final SoC {m.get('final_soc', float('nan')):.3f}")
+    lines += protection_summary_lines(m.get("faults"))
     if m.get("disturbance"):
         d = m["disturbance"]
         lines.append(f"  disturbance test: {'PASS' if d['pass'] else 'FAIL'} — " + "; ".join(d["reasons"]))

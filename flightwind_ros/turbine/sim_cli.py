@@ -5,6 +5,8 @@ import logging
 import math
 import sys
 
+from flightwind_ros.core.faults import protection_summary_lines
+
 log = logging.getLogger("flightwind.turbine")
 
 
@@ -97,6 +99,7 @@ def _sim_text(m: dict) -> str:
                              f"{e['converter_trip_current_pu']:.2f}), winding peak {e['i_rotor_winding_peak_pu']:.2f} pu, "
                              f"crowbar {e['crowbar_firings']}x, {e['crowbar_energy_j'] / 1e3:.0f} kJ "
                              f"(rating {e['crowbar_energy_rating_j'] / 1e3:.0f} kJ), DC max {e['v_dc_max_v']:.0f} V")
+    lines += protection_summary_lines(m.get("faults"))
     if "real_time_factor_wall" in m:
         lines.append(f"real-time factor {m['real_time_factor']:.1f}x (time-stepping loop); "
                      f"{m['real_time_factor_wall']:.1f}x including {m['setup_s']:.2f} s set-up")
