@@ -6,6 +6,7 @@ T/2 and zero slope at both ends; the schema's own ConfigError text for a rejecte
 """
 from __future__ import annotations
 
+import contextlib
 
 import pytest
 
@@ -250,6 +251,17 @@ class ParamProbe:
         self.node.destroy_node()
 
 
+@contextlib.contextmanager
+def probed(ctx, node):
+    """A ParamProbe on ``node``; on exit the probe is closed and the node destroyed."""
+    probe = ParamProbe(ctx, node)
+    try:
+        yield probe
+    finally:
+        probe.close()
+        node.destroy_node()
+
+
 def _roll_step_overshoot(att, step_rad=0.05, t_end_s=0.6) -> float:
     """Peak overshoot (fraction) of the roll angle of a rigid axis (theta'' = commanded alpha) after a step of
     the desired roll; the PID's angular-acceleration command (alpha_cmd) drives the axis (inertia-free gains)."""
@@ -280,8 +292,7 @@ def test_attitude_pid_gains_retune_live_and_give_the_second_order_overshoot(ros)
         return math.exp(-math.pi * z / math.sqrt(1.0 - z * z))
 
     node = QuadControllerNode(context=ros, autostart=False)
-    probe = ParamProbe(ros, node)
-    try:
+    with probed(ros, node) as probe:
         att = node.ctrl.attitude
         before = _roll_step_overshoot(att)
         assert before == pytest.approx(overshoot_of(250.0, 20.0), abs=0.02)          # 7.6 %
@@ -304,9 +315,6 @@ def test_attitude_pid_gains_retune_live_and_give_the_second_order_overshoot(ros)
         node.apply_pending_parameters()
         assert probe.get("controller.attitude.kp") == [400.0, 400.0, 60.0] and list(att.kp) == [400.0, 400.0, 60.0]
         assert _roll_step_overshoot(att) == pytest.approx(after, abs=1e-12)
-    finally:
-        probe.close()
-        node.destroy_node()
 
 
 @pytest.fixture(scope="module")
@@ -351,8 +359,7 @@ def test_turbine_torque_constants_retune_live(ros, turbine_files):
     from flightwind_ros.nodes.turbine_controller import TurbineControllerNode
 
     node = _turbine_node(TurbineControllerNode, turbine_files["turbine_controller"], ros)
-    probe = ParamProbe(ros, node)
-    try:
+    with probed(ros, node) as probe:
         node.started = True
         out = _capture(node)
         w = 100.0                       # rad/s HSS: inside region 2 (91.2 < w < w_trans)
@@ -374,9 +381,6 @@ def test_turbine_torque_constants_retune_live(ros, turbine_files):
         steps = [a - b for a, b in zip(torque[1:], torque)]
         assert steps[5] == pytest.approx(-5000.0 * node.ctrl.dt_s, rel=1e-9)   # the new rate limit, N·m per sample
         assert torque[-1] == pytest.approx(2.0 * w * w, rel=1e-6)
-    finally:
-        probe.close()
-        node.destroy_node()
 
 
 def test_turbine_pitch_gains_retune_live_and_bumplessly(ros, turbine_files):
@@ -387,8 +391,7 @@ def test_turbine_pitch_gains_retune_live_and_bumplessly(ros, turbine_files):
     from flightwind_ros.nodes.turbine_controller import TurbineControllerNode
 
     node = _turbine_node(TurbineControllerNode, turbine_files["turbine_controller"], ros)
-    probe = ParamProbe(ros, node)
-    try:
+    with probed(ros, node) as probe:
         node.started = True
         out = _capture(node)
         pitch = node.ctrl.pitch
@@ -413,9 +416,6 @@ def test_turbine_pitch_gains_retune_live_and_bumplessly(ros, turbine_files):
         assert new_cmd == pytest.approx(gk * (2 * 0.01882681 * e + pitch.ki * pitch.int_err), rel=1e-9)
         old_cmd = old.step(w_ref + e)
         assert new_cmd - old_cmd == pytest.approx(gk * 0.01882681 * e, rel=1e-6)
-    finally:
-        probe.close()
-        node.destroy_node()
 
 
 def test_grid_dip_command_shows_in_voltage_and_reactive_current(ros, turbine_files):
@@ -424,8 +424,7 @@ def test_grid_dip_command_shows_in_voltage_and_reactive_current(ros, turbine_fil
     from flightwind_ros.nodes.grid_interface import GridInterfaceNode
 
     node = _turbine_node(GridInterfaceNode, turbine_files["grid_interface"], ros)
-    probe = ParamProbe(ros, node)
-    try:
+    with probed(ros, node) as probe:
         node.started = True
         out = _capture(node)
         from sensor_msgs.msg import JointState
@@ -453,9 +452,6 @@ def test_grid_dip_command_shows_in_voltage_and_reactive_current(ros, turbine_fil
         assert max(abs(s["i_q_pu"]) for s in during[5:25]) > iq0 + 0.3              # LVRT reactive current
         after = run(100)
         assert after[-1]["v_rms_pu"] > 0.95
-    finally:
-        probe.close()
-        node.destroy_node()
 
 
 def test_trajectory_preset_flies_to_its_start_then_the_preset(ros):
@@ -466,8 +462,7 @@ def test_trajectory_preset_flies_to_its_start_then_the_preset(ros):
     from flightwind_ros.nodes.trajectory import TrajectoryNode
 
     node = TrajectoryNode(context=ros, autostart=False)
-    probe = ParamProbe(ros, node)
-    try:
+    with probed(ros, node) as probe:
         node.start()
         out = _capture(node)
         period = node.period_s
@@ -502,9 +497,6 @@ def test_trajectory_preset_flies_to_its_start_then_the_preset(ros):
             p, v = pv(pts[i][1])
             assert math.hypot(p[0], p[1]) == pytest.approx(2.0, abs=2e-3) and p[2] == pytest.approx(1.5)
             assert math.hypot(v[0], v[1]) == pytest.approx(2.0, abs=5e-3)
-    finally:
-        probe.close()
-        node.destroy_node()
 
 
 @pytest.mark.parametrize("duration", ["0", "100000"])
