@@ -140,10 +140,9 @@ class QuadPlantNode(FlightwindNode):
         sched = self.faults.schedule
         self.sensors.faults = sched
         prev = getattr(self, "fx", None)
+        # transitions continue from the last step, not from a first one
         self.fx = QuadFaultEffects(sched, self.params["seed"], int(self.vehicle.params["battery.cells"]),
-                                   self.faults.timeline)
-        if prev is not None:
-            self.fx._t_prev = prev._t_prev     # transitions continue from the last step, not from a first one
+                                   self.faults.timeline, t_prev_s=prev.t_prev_s if prev is not None else None)
 
     def warm_up(self) -> None:
         """One simulated second of hover on copies of the plant and sensors: loads every kernel and

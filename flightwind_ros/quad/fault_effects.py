@@ -19,10 +19,12 @@ from flightwind_ros.quad.faults import (IMU_KINDS, gust_ramping, gust_wind, plan
 class QuadFaultEffects:
     """Apply ``schedule`` (a :class:`FaultSchedule` of the quad catalogue) to ``plant`` and ``sensors``.
 
-    ``seed``: the scenario seed (random desync phases); ``cells``: the pack's cell count.
+    ``seed``: the scenario seed (random desync phases); ``cells``: the pack's cell count; ``t_prev_s``: the time
+    of the last step already seen (a schedule replaced mid-run records its transitions from there on).
     """
 
-    def __init__(self, schedule: FaultSchedule, seed: int, cells: int, timeline: FaultTimeline | None = None):
+    def __init__(self, schedule: FaultSchedule, seed: int, cells: int, timeline: FaultTimeline | None = None,
+                 t_prev_s: float | None = None):
         self.schedule = schedule
         self.seed = int(seed)
         self.cells = int(cells)
@@ -31,7 +33,7 @@ class QuadFaultEffects:
             if f["cells_lost"] >= cells:
                 raise ConfigError(f"faults[{f.index}].cells_lost", f["cells_lost"],
                                   f"must be below the pack's battery.cells = {cells}")
-        self._t_prev = None
+        self.t_prev_s = t_prev_s
         self._gusts = bool(schedule.of_kind("gust"))
 
     def __bool__(self) -> bool:
@@ -40,8 +42,8 @@ class QuadFaultEffects:
     def at_step(self, t_s: float, plant) -> tuple:
         """Before the plant step starting at ``t_s``: record transitions, set the plant's fault factors;
         returns the gust (world ENU, m/s) to add to the wind over the step."""
-        record_transitions(self.schedule, self.timeline, self._t_prev, t_s)
-        self._t_prev = t_s
+        record_transitions(self.schedule, self.timeline, self.t_prev_s, t_s)
+        self.t_prev_s = t_s
         plant.set_faults(plant_factors(self.schedule, self.seed, t_s, self.cells))
         return gust_wind(self.schedule, t_s) if self._gusts else (0.0, 0.0, 0.0)
 
